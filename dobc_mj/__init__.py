@@ -1,0 +1,28 @@
+"""dobc-mj: a MuJoCo testbed for seismic vibration control of buildings.
+
+The paper's system (composite disturbance-observer-based control + terminal sliding mode control for
+uncertain structural systems) on a four-storey shear frame shaken through its moving ground.
+
+Importing the package registers the Gymnasium environment ``dobc_mj/ShearFrame-v0``.
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+from .structure import Structure, paper_building, shear_building
+
+try:
+    __version__ = version("dobc-mj")
+except PackageNotFoundError:  # a source checkout that was not installed
+    __version__ = "0.0.0+local"
+
+__all__ = ["Structure", "paper_building", "shear_building", "__version__"]
+
+
+def _register_envs() -> None:
+    import gymnasium
+
+    if "dobc_mj/ShearFrame-v0" not in gymnasium.registry:
+        gymnasium.register(id="dobc_mj/ShearFrame-v0", entry_point="envs.shear_frame_v0:ShearFrameEnv")
+
+
+_register_envs()

@@ -1,0 +1,410 @@
+"""The simulation layer: the MuJoCo building on a moving ground, open or closed loop.
+
+This module and the Gymnasium env are the only code that touches ``MjData``. Everything is read and written
+through element names (``x_i``, ``u_i``, ``ground_drive``, ``acc_i``).
+
+Input discretisation (so that the error measured against :mod:`dobc_mj.reference` is the integrator's):
+
+* ground acceleration — the activation of ``ground_drive`` equals a(t_k) at every physics step and its
+  control is the slope (a(t_{k+1}) − a(t_k))/h, so RK4 sees the piecewise-linear record *exactly* at every
+  stage time;
+* control forces U — held over a control period (zero-order hold), as a real digital controller does;
+* exogenous disturbance ω0 — sampled at the middle of each physics step and held over it (second order).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+
+from .control import Controller
+from .disturbance import Exosystem
+from .mjcf import building_xml
+from .structure import Structure
+
+__all__ = ["ShearFrameSim", "SimResult", "Divergence", "model_matrices", "DEFAULT_TIMESTEP"]
+
+DEFAULT_TIMESTEP = 1e-3  # s: RK4 at 1 ms reproduces the exact solution to ~1e-6 relative
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """Where and why a run was stopped: at ``time`` s, storey ``storey`` (1-based), ``value`` m."""
+
+    time: float
+    storey: int
+    value: float
+    reason: str
+
+    def __str__(self) -> str:
+        return f"diverged at t = {self.time:.3f} s on storey {self.storey}: {self.reason}"
+
+
+@dataclass
+class SimResult:
+    """One simulated run, sampled at the control period.
+
+    Attributes
+    ----------
+    t : (N,) s
+    d, d_dot : (N, n) m, m/s — storey displacement and velocity relative to the ground
+    acc_abs : (N, n) m/s² — absolute storey acceleration (accelerometer ``acc_i``, x axis)
+    drift : (N, n) m — inter-storey drift d_i − d_{i−1} (tendon ``drift_i``)
+    base_shear : (N,) N — force in the structural elements attached to the ground (springs + dampers)
+    U : (N, n) N — control force applied by the actuators over [t_k, t_k+1) (after force limits)
+    omega0 : (N, n) N — exogenous disturbance applied
+    ground_acc, ground_vel, ground_disp : (N,) — the moving base (m/s², m/s, m)
+    diagnostics : dict of (N, ...) arrays — the controller's internal signals (``s``, ``omega0_hat``, …)
+    divergence : Divergence or None
+    controller : str
+    wall_time : float, s
+    """
+
+    t: np.ndarray
+    d: np.ndarray
+    d_dot: np.ndarray
+    acc_abs: np.ndarray
+    drift: np.ndarray
+    base_shear: np.ndarray
+    U: np.ndarray
+    omega0: np.ndarray
+    ground_acc: np.ndarray
+    ground_vel: np.ndarray
+    ground_disp: np.ndarray
+    diagnostics: dict = field(default_factory=dict)
+    divergence: Divergence | None = None
+    controller: str = "uncontrolled"
+    wall_time: float = 0.0
+
+    @property
+    def diverged(self) -> bool:
+        return self.divergence is not None
+
+    @property
+    def d_abs(self) -> np.ndarray:
+        """(N, n) m — absolute storey displacement."""
+        return self.d + self.ground_disp[:, None]
+
+
+def model_matrices(model: mujoco.MjModel, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """M, C, K of the storey DOFs read back from a compiled model.
+
+    M from ``mj_fullM``; K and C as the response of ``qfrc_passive`` to unit storey displacements and
+    velocities (the passive forces are linear, so this is exact to round-off).
+    """
+    data = mujoco.MjData(model)
+    adr = np.array([model.jnt_dofadr[model.joint(f"x_{i + 1}").id] for i in range(n)])
+    qadr = np.array([model.jnt_qposadr[model.joint(f"x_{i + 1}").id] for i in range(n)])
+    mujoco.mj_forward(model, data)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    M = full[np.ix_(adr, adr)]
+    K = np.zeros((n, n))
+    C = np.zeros((n, n))
+    for j in range(n):
+        data.qpos[:] = 0
+        data.qvel[:] = 0
+        data.qpos[qadr[j]] = 1.0
+        mujoco.mj_forward(model, data)
+        K[:, j] = -data.qfrc_passive[adr]
+        data.qpos[:] = 0
+        data.qvel[adr[j]] = 1.0
+        mujoco.mj_forward(model, data)
+        C[:, j] = -data.qfrc_passive[adr]
+    return M, C, K
+
+
+class ShearFrameSim:
+    """A structure in MuJoCo, shaken through its moving ground.
+
+    Parameters
+    ----------
+    structure : Structure
+        The *plant* (a perturbed structure for robustness studies; controllers keep their nominal model).
+    timestep : float, s
+        Physics step h.
+    integrator : str
+        MuJoCo integrator (default RK4: the most accurate for this smooth linear system).
+    force_limit : float or (n,) array_like, N, optional
+        Actuator saturation (MJCF ``forcerange``).
+    divergence_limit : float, m, optional
+        |d_i| above this stops the run and reports a divergence. Default: the building's total height.
+    """
+
+    def __init__(
+        self,
+        structure: Structure,
+        *,
+        timestep: float = DEFAULT_TIMESTEP,
+        integrator: str = "RK4",
+        force_limit=None,
+        divergence_limit: float | None = None,
+    ):
+        self.structure = structure
+        self.n = n = structure.n
+        self.xml = building_xml(structure, timestep=timestep, integrator=integrator, force_limit=force_limit)
+        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.model)
+        self.h = float(timestep)
+        self.divergence_limit = float(np.sum(structure.heights)) if divergence_limit is None else float(divergence_limit)
+        m = self.model
+        joints = [m.joint(f"x_{i + 1}") for i in range(n)]
+        self._qadr = np.array([m.jnt_qposadr[j.id] for j in joints])
+        self._vadr = np.array([m.jnt_dofadr[j.id] for j in joints])
+        g = m.joint("ground_joint")
+        self._g_qadr = int(m.jnt_qposadr[g.id])
+        self._g_vadr = int(m.jnt_dofadr[g.id])
+        self._u_ids = np.array([m.actuator(f"u_{i + 1}").id for i in range(n)])
+        drive = m.actuator("ground_drive")
+        self._drive_id = int(drive.id)
+        self._drive_act = int(m.actuator_actadr[drive.id])
+
+        def sensor_adr(name):
+            return int(m.sensor_adr[m.sensor(name).id])
+
+        self._acc_adr = np.array([sensor_adr(f"acc_{i + 1}") for i in range(n)])  # x component first
+        self._drift_adr = np.array([sensor_adr(f"drift_{i + 1}") for i in range(n)])
+        self._gacc_adr = sensor_adr("ground_acc")
+        kg, _ = structure.spring_network("K")
+        cg, _ = structure.spring_network("C")
+        self._kg, self._cg = kg, cg
+
+    # ------------------------------------------------------------------ helpers
+    def physics_grid(self, duration: float) -> np.ndarray:
+        """Physics step times t_k = k h covering [0, duration]."""
+        N = int(round(duration / self.h))
+        if abs(N * self.h - duration) > 1e-9 * max(1.0, duration):
+            N = int(np.floor(duration / self.h + 1e-9))
+        return np.arange(N + 1) * self.h
+
+    def ground_on_grid(self, motion, duration: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Physics grid t (N,) s over ``duration`` (default the record's) and ẍg(t) (N,) m/s² on it.
+
+        ``motion`` is a :class:`~dobc_mj.ground_motion.GroundMotion`; between its samples the acceleration
+        is linear, so on a grid that contains the record's samples nothing is lost or invented.
+        """
+        t = self.physics_grid(motion.duration if duration is None else duration)
+        return t, np.asarray(motion.at(t), float)
+
+    def run_record(self, motion, duration: float | None = None, **kwargs) -> SimResult:
+        """:meth:`run` on a ground motion sampled at the physics grid (see :meth:`ground_on_grid`)."""
+        return self.run(self.ground_on_grid(motion, duration)[1], **kwargs)
+
+    def reset(self, ground_acc0: float = 0.0, d0=None, d_dot0=None) -> None:
+        """Zero state at t = 0 with the ground at rest at x_g = 0 and ground acceleration ``ground_acc0``."""
+        mujoco.mj_resetData(self.model, self.data)
+        if d0 is not None:
+            self.data.qpos[self._qadr] = d0
+        if d_dot0 is not None:
+            self.data.qvel[self._vadr] = d_dot0
+        self.data.act[self._drive_act] = ground_acc0
+
+    def _sample(self, k, out):
+        """Record data at row k from the current MjData (sensors must be consistent with the state)."""
+        d = self.data
+        out["d"][k] = d.qpos[self._qadr]
+        out["d_dot"][k] = d.qvel[self._vadr]
+        out["acc_abs"][k] = d.sensordata[self._acc_adr]
+        out["drift"][k] = d.sensordata[self._drift_adr]
+        out["ground_disp"][k] = d.qpos[self._g_qadr]
+        out["ground_vel"][k] = d.qvel[self._g_vadr]
+        out["ground_acc"][k] = d.sensordata[self._gacc_adr]
+
+    def _check(self, t: float, d: np.ndarray) -> Divergence | None:
+        bad = ~np.isfinite(d)
+        if self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            return Divergence(t, 1 + int(np.argmax(bad | (np.abs(d) == np.nanmax(np.abs(d))))), float("nan"),
+                              "MuJoCo reported an unstable (non-finite or huge) acceleration")
+        if bad.any():
+            i = int(np.argmax(bad))
+            return Divergence(t, i + 1, float(d[i]), "non-finite displacement")
+        over = np.abs(d) > self.divergence_limit
+        if over.any():
+            i = int(np.argmax(np.abs(d)))
+            return Divergence(t, i + 1, float(d[i]),
+                              f"|d_{i + 1}| = {abs(d[i]):.3g} m exceeds the divergence limit {self.divergence_limit:g} m")
+        return None
+
+    # ------------------------------------------------------------------ runs
+    def run(
+        self,
+        ground_acc: np.ndarray,
+        *,
+        controller: Controller | None = None,
+        control_period: float | None = None,
+        exosystem: Exosystem | None = None,
+        progress: bool = False,
+    ) -> SimResult:
+        """Simulate one episode.
+
+        Parameters
+        ----------
+        ground_acc : (N,) ndarray, m/s²
+            Ground acceleration at the physics grid t_k = k h (use :meth:`physics_grid` and the record's
+            piecewise-linear interpolation). The run lasts (N − 1) h.
+        controller : Controller, optional
+            None: uncontrolled (stepped entirely in C by ``mujoco.rollout``).
+        control_period : float, s, optional
+            Multiple of h; default h.
+        exosystem : Exosystem, optional
+            The exogenous disturbance ω0 = V ξ applied to the storeys; None: no ω0.
+        progress : bool
+            Show a progress bar (closed loop only).
+        """
+        a = np.asarray(ground_acc, float)
+        if a.ndim != 1 or a.size < 2:
+            raise ValueError("ground_acc must be a 1-D array with at least two samples")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"ground_acc has a non-finite sample at index {int(np.argmax(~np.isfinite(a)))}")
+        dt_c = self.h if control_period is None else float(control_period)
+        sub = int(round(dt_c / self.h))
+        if sub < 1 or abs(sub * self.h - dt_c) > 1e-9 * dt_c:
+            raise ValueError(f"control period {dt_c} s must be a whole multiple of the physics step {self.h} s")
+        nphys = a.size - 1
+        nctrl = nphys // sub
+        nphys = nctrl * sub
+        slope = np.diff(a[: nphys + 1]) / self.h
+        h = self.h
+        t_mid = (np.arange(nphys) + 0.5) * h
+        w0 = exosystem.omega0(t_mid) if exosystem is not None else None
+        start = _time.perf_counter()
+        if controller is None and sub == 1:
+            res = self._run_rollout(a, slope, w0)
+        else:
+            res = self._run_loop(a, slope, w0, controller, sub, nctrl, progress)
+        res.wall_time = _time.perf_counter() - start
+        return res
+
+    def _alloc(self, N):
+        n = self.n
+        return {k: np.zeros((N, n)) for k in ("d", "d_dot", "acc_abs", "drift", "U", "omega0")} | {
+            k: np.zeros(N) for k in ("ground_disp", "ground_vel", "ground_acc")
+        }
+
+    def _finish(self, out, N, h_c, diagnostics, divergence, name) -> SimResult:
+        t = np.arange(N) * h_c
+        out = {k: v[:N] for k, v in out.items()}
+        base_shear = out["d"] @ self._kg + out["d_dot"] @ self._cg
+        return SimResult(t=t, base_shear=base_shear, diagnostics={k: np.asarray(v[:N]) for k, v in diagnostics.items()},
+                         divergence=divergence, controller=name, **out)
+
+    def _run_rollout(self, a, slope, w0) -> SimResult:
+        """Uncontrolled episode stepped in C: no Python in the loop."""
+        m, d = self.model, self.data
+        n, N = self.n, slope.size
+        self.reset(a[0])
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        state0 = np.zeros(mujoco.mj_stateSize(m, spec))
+        mujoco.mj_getState(m, d, state0, spec)
+        cspec = mujoco.mjtState.mjSTATE_CTRL
+        ncols = m.nu
+        if w0 is not None:
+            cspec = cspec | mujoco.mjtState.mjSTATE_QFRC_APPLIED
+            ncols += m.nv
+        control = np.zeros((N, ncols))
+        control[:, self._drive_id] = slope
+        if w0 is not None:
+            control[:, m.nu + self._vadr] = w0
+        state, sensordata = mujoco.rollout.rollout(m, [d], state0, control[None], control_spec=cspec)
+        state, sensordata = state[0], sensordata[0]
+        # Sensors after step k describe the state before it (t_k); the states are those after it (t_{k+1}).
+        out = self._alloc(N + 1)
+        d.time = 0.0
+        qpos_adr = 1  # FULLPHYSICS = [time, qpos, qvel, act, ...]
+        qvel_adr = 1 + m.nq
+        out["d"][1:] = state[:, qpos_adr + self._qadr]
+        out["d_dot"][1:] = state[:, qvel_adr + self._vadr]
+        out["ground_disp"][1:] = state[:, qpos_adr + self._g_qadr]
+        out["ground_vel"][1:] = state[:, qvel_adr + self._g_vadr]
+        out["acc_abs"][:N] = sensordata[:, self._acc_adr]
+        out["drift"][:N] = sensordata[:, self._drift_adr]
+        out["ground_acc"][:N] = sensordata[:, self._gacc_adr]
+        if w0 is not None:
+            out["omega0"][:N] = w0
+            out["omega0"][N] = w0[-1]
+        # Last sample: bring MjData to the final state and evaluate the sensors there.
+        mujoco.mj_setState(m, d, state[-1], spec)
+        d.ctrl[self._drive_id] = slope[-1]
+        mujoco.mj_forward(m, d)
+        out["acc_abs"][N] = d.sensordata[self._acc_adr]
+        out["drift"][N] = d.sensordata[self._drift_adr]
+        out["ground_acc"][N] = d.sensordata[self._gacc_adr]
+        bad = ~np.isfinite(out["d"]) | (np.abs(out["d"]) > self.divergence_limit)
+        divergence = None
+        if bad.any():
+            k, i = np.argwhere(bad)[0]
+            divergence = self._check(k * self.h, out["d"][k])
+            return self._finish(out, int(k) + 1, self.h, {}, divergence, "uncontrolled")
+        return self._finish(out, N + 1, self.h, {}, None, "uncontrolled")
+
+    def _run_loop(self, a, slope, w0, controller, sub, nctrl, progress) -> SimResult:
+        m, d = self.model, self.data
+        h_c = sub * self.h
+        self.reset(a[0])
+        name = "uncontrolled" if controller is None else getattr(controller, "name", type(controller).__name__)
+        if controller is not None:
+            controller.reset(h_c)
+        out = self._alloc(nctrl + 1)
+        diagnostics: dict[str, np.ndarray] = {}
+        qadr, vadr, u_ids, drive = self._qadr, self._vadr, self._u_ids, self._drive_id
+        ctrl, qfrc, act = d.ctrl, d.qfrc_applied, d.act
+        drive_act = self._drive_act
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=nctrl, desc=name, unit="step", mininterval=0.5, leave=False)
+        divergence = None
+        N = nctrl + 1
+        U = np.zeros(self.n)
+        for k in range(nctrl + 1):
+            t = k * h_c
+            dk = d.qpos[qadr]
+            vk = d.qvel[vadr]
+            divergence = self._check(t, dk)
+            if divergence is not None:
+                N = k
+                break
+            out["d"][k] = dk
+            out["d_dot"][k] = vk
+            out["ground_disp"][k] = d.qpos[self._g_qadr]
+            out["ground_vel"][k] = d.qvel[self._g_vadr]
+            if controller is not None:
+                U = controller(t, dk, vk)
+                ctrl[u_ids] = U
+                for key, val in controller.diagnostics().items():
+                    if key not in diagnostics:
+                        diagnostics[key] = np.zeros((nctrl + 1,) + np.shape(val))
+                    diagnostics[key][k] = val
+            if k == nctrl:
+                mujoco.mj_forward(m, d)
+                self._sample(k, out)
+                out["U"][k] = d.actuator_force[u_ids]
+                if w0 is not None:
+                    out["omega0"][k] = w0[-1]
+                break
+            base = k * sub
+            for j in range(sub):
+                p = base + j
+                ctrl[drive] = slope[p]
+                act[drive_act] = a[p]  # exact, no round-off accumulation
+                if w0 is not None:
+                    qfrc[vadr] = w0[p]
+                mujoco.mj_step(m, d)
+                if j == 0:
+                    # Sensors after a step describe its start: t_k with U_k applied.
+                    out["U"][k] = d.actuator_force[u_ids]
+                    out["acc_abs"][k] = d.sensordata[self._acc_adr]
+                    out["drift"][k] = d.sensordata[self._drift_adr]
+                    out["ground_acc"][k] = d.sensordata[self._gacc_adr]
+                    if w0 is not None:
+                        out["omega0"][k] = w0[p]
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+        return self._finish(out, N, h_c, diagnostics, divergence, name)

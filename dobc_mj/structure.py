@@ -1,0 +1,264 @@
+"""Linear n-storey structure: the matrices of eq. (1), modal analysis and the state space of eq. (3).
+
+    M d̈ + C ḋ + K d = U + ω0 + Bω ω1                                    (1)
+    ẋ = A x + B (U + ω0 + Bω ω1),  x = [d; ḋ]                           (3)
+
+``d`` is the storey displacement relative to the ground (m); ``ω1`` is minus the ground acceleration (m/s²)
+when ``Bω = M·1``, so ``Bω ω1`` is the usual effective earthquake force.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+__all__ = ["Structure", "ModalAnalysis", "paper_building", "shear_building"]
+
+_SYM_RTOL = 1e-12
+
+
+def _as_matrix(name: str, value, n: int | None = None) -> np.ndarray:
+    a = np.array(value, dtype=float)
+    if a.ndim != 2 or a.shape[0] != a.shape[1]:
+        raise ValueError(f"{name} must be a square matrix, got shape {a.shape}")
+    if n is not None and a.shape[0] != n:
+        raise ValueError(f"{name} must be {n}x{n} like M, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        raise ValueError(f"{name} has a non-finite entry at {bad}: {a[bad]}")
+    scale = max(np.max(np.abs(a)), np.finfo(float).tiny)
+    asym = np.max(np.abs(a - a.T))
+    if asym > _SYM_RTOL * scale:
+        i, j = np.unravel_index(np.argmax(np.abs(a - a.T)), a.shape)
+        raise ValueError(
+            f"{name} must be symmetric: {name}[{i},{j}] = {a[i, j]:g} but {name}[{j},{i}] = {a[j, i]:g}"
+        )
+    a.setflags(write=False)
+    return a
+
+
+def _check_definite(name: str, a: np.ndarray, *, strict: bool) -> None:
+    eig = np.linalg.eigvalsh(a)
+    tol = 1e-12 * max(np.max(np.abs(eig)), np.finfo(float).tiny)
+    if strict and eig[0] <= tol:
+        raise ValueError(f"{name} must be positive definite; its smallest eigenvalue is {eig[0]:g}")
+    if not strict and eig[0] < -tol:
+        raise ValueError(f"{name} must be positive semi-definite; its smallest eigenvalue is {eig[0]:g}")
+
+
+@dataclass(frozen=True)
+class ModalAnalysis:
+    """Undamped modes of (M, K) and the modal damping ratios they imply.
+
+    Attributes
+    ----------
+    omega : (n,) ndarray, rad/s
+        Undamped natural circular frequencies, ascending.
+    frequencies : (n,) ndarray, Hz
+    periods : (n,) ndarray, s
+    shapes : (n, n) ndarray
+        Mass-normalised mode shapes as columns (Φᵀ M Φ = I).
+    damping_ratios : (n,) ndarray
+        ζ_i = (Φᵀ C Φ)_ii / (2 ω_i); exact only when C is classical.
+    """
+
+    omega: np.ndarray
+    frequencies: np.ndarray
+    periods: np.ndarray
+    shapes: np.ndarray
+    damping_ratios: np.ndarray
+
+
+@dataclass(frozen=True)
+class Structure:
+    """An n-storey linear structure, eq. (1).
+
+    Parameters
+    ----------
+    M, C, K : (n, n) array_like
+        Mass (kg), damping (N s/m) and stiffness (N/m) matrices. Symmetric and finite; M positive definite,
+        C and K positive semi-definite.
+    B_omega : (n,) or (n, p) array_like, optional
+        Disturbance matrix Bω (kg when ω1 is an acceleration). Default ``M @ 1``: ω1 = −ẍg.
+    heights : (n,) array_like, optional
+        Storey heights h_i (m), used for drift ratios and drawings. Default 3 m each.
+    name : str
+    """
+
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    B_omega: np.ndarray | None = None
+    heights: np.ndarray | None = None
+    name: str = "structure"
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        M = _as_matrix("M", self.M)
+        n = M.shape[0]
+        C = _as_matrix("C", self.C, n)
+        K = _as_matrix("K", self.K, n)
+        _check_definite("M", M, strict=True)
+        _check_definite("C", C, strict=False)
+        _check_definite("K", K, strict=False)
+        if self.B_omega is None:
+            Bw = M @ np.ones(n)
+        else:
+            Bw = np.array(self.B_omega, dtype=float)
+        if Bw.ndim == 1:
+            Bw = Bw[:, None]
+        if Bw.ndim != 2 or Bw.shape[0] != n:
+            raise ValueError(f"B_omega must have {n} rows like M, got shape {Bw.shape}")
+        if not np.all(np.isfinite(Bw)):
+            raise ValueError("B_omega has a non-finite entry")
+        h = np.full(n, 3.0) if self.heights is None else np.array(self.heights, dtype=float)
+        if h.shape != (n,) or not np.all(np.isfinite(h)) or np.any(h <= 0):
+            raise ValueError(f"heights must be {n} positive finite storey heights in m, got {h!r}")
+        for a in (Bw, h):
+            a.setflags(write=False)
+        for key, value in (("M", M), ("C", C), ("K", K), ("B_omega", Bw), ("heights", h)):
+            object.__setattr__(self, key, value)
+
+    @property
+    def n(self) -> int:
+        """Number of storeys (degrees of freedom)."""
+        return self.M.shape[0]
+
+    def state_space(self) -> tuple[np.ndarray, np.ndarray]:
+        """A (2n, 2n) and B (2n, n) of eq. (3), for x = [d; ḋ]."""
+        if "ss" not in self._cache:
+            n = self.n
+            Minv = np.linalg.inv(self.M)
+            A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ self.K, -Minv @ self.C]])
+            B = np.vstack([np.zeros((n, n)), Minv])
+            for a in (A, B):
+                a.setflags(write=False)
+            self._cache["ss"] = (A, B)
+        return self._cache["ss"]
+
+    def modal(self) -> ModalAnalysis:
+        """Natural frequencies, mass-normalised mode shapes and modal damping ratios."""
+        lam, phi = scipy.linalg.eigh(self.K, self.M)
+        lam = np.clip(lam, 0.0, None)
+        omega = np.sqrt(lam)
+        with np.errstate(divide="ignore"):
+            periods = np.where(omega > 0, 2 * np.pi / np.where(omega > 0, omega, 1.0), np.inf)
+            zeta = np.where(omega > 0, np.diag(phi.T @ self.C @ phi) / (2 * np.where(omega > 0, omega, 1.0)), np.inf)
+        # A deterministic sign: the largest component of each shape is positive.
+        signs = np.sign(phi[np.argmax(np.abs(phi), axis=0), np.arange(self.n)])
+        phi = phi * signs
+        return ModalAnalysis(omega, omega / (2 * np.pi), periods, phi, zeta)
+
+    def perturbed(self, factor: float, which: str = "MCK") -> "Structure":
+        """The same structure with some matrices scaled by ``1 + factor``.
+
+        Parameters
+        ----------
+        factor : float
+            Relative change, e.g. −0.25 or +0.5.
+        which : {"MCK", "KC", "M"}
+            Which matrices are scaled (the paper leaves it open). Bω follows M (it is M·1 for an earthquake).
+        """
+        which = which.upper()
+        if which not in {"MCK", "KC", "CK", "M"}:
+            raise ValueError(f"perturbation 'which' must be one of MCK, KC, M; got {which!r}")
+        if not factor > -1:
+            raise ValueError(f"perturbation factor must be > -1 (matrices stay positive), got {factor}")
+        s = 1.0 + factor
+        m_s = s if "M" in which else 1.0
+        kc_s = s if "K" in which else 1.0
+        return Structure(
+            self.M * m_s,
+            self.C * kc_s,
+            self.K * kc_s,
+            self.B_omega * m_s,
+            self.heights,
+            f"{self.name} ({which} {factor:+.0%})",
+        )
+
+    def spring_network(self, matrix: str = "K") -> tuple[np.ndarray, dict[tuple[int, int], float]]:
+        """Decompose K or C into elements to ground and between storeys.
+
+        Returns ``(to_ground, links)``: ``to_ground[i]`` is the row sum (element from storey i to the ground)
+        and ``links[(i, j)] = -X[i, j]`` for i < j (element between storeys i and j, 0-based). Raises
+        ``ValueError`` when the matrix cannot be built from such elements (positive off-diagonal entry or
+        negative row sum).
+        """
+        X = {"K": self.K, "C": self.C}[matrix]
+        scale = max(np.max(np.abs(X)), np.finfo(float).tiny)
+        tol = 1e-12 * scale
+        n = self.n
+        links = {}
+        for i in range(n):
+            for j in range(i + 1, n):
+                if X[i, j] > tol:
+                    raise ValueError(
+                        f"{matrix}[{i},{j}] = {X[i, j]:g} > 0: a positive off-diagonal entry cannot be realised "
+                        "by springs/dampers between storeys"
+                    )
+                if X[i, j] < -tol:
+                    links[(i, j)] = -X[i, j]
+        to_ground = X.sum(axis=1)
+        for i in range(n):
+            if to_ground[i] < -tol:
+                raise ValueError(
+                    f"row {i} of {matrix} sums to {to_ground[i]:g} < 0: it would need a negative "
+                    "spring/damper to the ground"
+                )
+        to_ground = np.where(np.abs(to_ground) <= tol, 0.0, to_ground)
+        return to_ground, links
+
+
+def shear_building(masses, stiffnesses, dampings, *, ground_dampers=None, heights=None, name="shear building"):
+    """Build a shear-type structure from storey properties.
+
+    Parameters
+    ----------
+    masses : (n,) array_like, kg
+    stiffnesses : (n,) array_like, N/m
+        ``k_i`` connects storey i to storey i−1 (storey 0 is the ground).
+    dampings : (n,) array_like, N s/m
+        ``c_i`` likewise.
+    ground_dampers : (n,) array_like, N s/m, optional
+        Extra dampers from each storey directly to the ground.
+    """
+    m = np.asarray(masses, float)
+    k = np.asarray(stiffnesses, float)
+    c = np.asarray(dampings, float)
+    n = m.size
+    if k.shape != (n,) or c.shape != (n,):
+        raise ValueError(f"masses, stiffnesses and dampings must all have {n} entries")
+
+    def chain(v):
+        X = np.zeros((n, n))
+        for i in range(n):
+            X[i, i] += v[i]
+            if i > 0:
+                X[i - 1, i - 1] += v[i]
+                X[i, i - 1] -= v[i]
+                X[i - 1, i] -= v[i]
+        return X
+
+    C = chain(c)
+    if ground_dampers is not None:
+        C = C + np.diag(np.asarray(ground_dampers, float))
+    return Structure(np.diag(m), C, chain(k), heights=heights, name=name)
+
+
+def paper_building() -> Structure:
+    """The paper's four-storey shear frame (Section 4; see docs for the corrected typos).
+
+    m = (2.1, 2.1, 1.05, 1.05)·1e6 kg, k = (0.7, 0.7, 0.35, 0.35)·1e9 N/m, c_i = 1.575e6 N s/m and an
+    extra 1.575e6 N s/m damper from storey 4 to the ground (C[4,4] = 3.15e6). Storey heights are not in
+    the paper: 3 m each (documented default).
+    """
+    c = 1.575e6
+    return shear_building(
+        [2.1e6, 2.1e6, 1.05e6, 1.05e6],
+        [0.7e9, 0.7e9, 0.35e9, 0.35e9],
+        [c, c, c, c],
+        ground_dampers=[0.0, 0.0, 0.0, c],
+        name="paper four-storey frame",
+    )
