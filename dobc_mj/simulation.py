@@ -28,7 +28,8 @@ from .structure import Structure
 
 __all__ = ["ShearFrameSim", "SimResult", "Divergence", "model_matrices", "DEFAULT_TIMESTEP"]
 
-DEFAULT_TIMESTEP = 1e-3  # s: RK4 at 1 ms reproduces the exact solution to ~1e-6 relative
+DEFAULT_TIMESTEP = 1e-3  # s: RK4 at 1 ms reproduces the exact solution to ~3e-9 relative RMS
+_MAX_FORCE = 1e10  # N: MuJoCo treats larger controls as a numerical blow-up (mjMAXVAL) and zeroes them
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,8 @@ class SimResult:
     d, d_dot : (N, n) m, m/s — storey displacement and velocity relative to the ground
     acc_abs : (N, n) m/s² — absolute storey acceleration (accelerometer ``acc_i``, x axis)
     drift : (N, n) m — inter-storey drift d_i − d_{i−1} (tendon ``drift_i``)
-    base_shear : (N,) N — force in the structural elements attached to the ground (springs + dampers)
+    base_shear : (N,) N — force in the structural elements attached to the ground (springs + dampers);
+        see also :attr:`inertial_base_shear`
     U : (N, n) N — control force applied by the actuators over [t_k, t_k+1) (after force limits)
     omega0 : (N, n) N — exogenous disturbance applied
     ground_acc, ground_vel, ground_disp : (N,) — the moving base (m/s², m/s, m)
@@ -62,6 +64,7 @@ class SimResult:
     divergence : Divergence or None
     controller : str
     wall_time : float, s
+    masses, heights : (n,) — of the simulated plant (kg, m)
     """
 
     t: np.ndarray
@@ -79,10 +82,23 @@ class SimResult:
     divergence: Divergence | None = None
     controller: str = "uncontrolled"
     wall_time: float = 0.0
+    masses: np.ndarray | None = None
+    heights: np.ndarray | None = None
 
     @property
     def diverged(self) -> bool:
         return self.divergence is not None
+
+    @property
+    def inertial_base_shear(self) -> np.ndarray:
+        """(N,) N — Σ m_i ẍ_ai: the total horizontal force the foundation takes (ASCE benchmark definition;
+        it includes the actuators' reactions, unlike :attr:`base_shear`)."""
+        return self.acc_abs @ self.masses
+
+    @property
+    def drift_ratio(self) -> np.ndarray:
+        """(N, n) — inter-storey drift over storey height."""
+        return self.drift / self.heights
 
     @property
     def d_abs(self) -> np.ndarray:
@@ -203,22 +219,113 @@ class ShearFrameSim:
             self.data.qvel[self._vadr] = d_dot0
         self.data.act[self._drive_act] = ground_acc0
 
-    def _sample(self, k, out):
-        """Record data at row k from the current MjData (sensors must be consistent with the state)."""
-        d = self.data
-        out["d"][k] = d.qpos[self._qadr]
-        out["d_dot"][k] = d.qvel[self._vadr]
-        out["acc_abs"][k] = d.sensordata[self._acc_adr]
-        out["drift"][k] = d.sensordata[self._drift_adr]
-        out["ground_disp"][k] = d.qpos[self._g_qadr]
-        out["ground_vel"][k] = d.qvel[self._g_vadr]
-        out["ground_acc"][k] = d.sensordata[self._gacc_adr]
+    # ------------------------------------------------------------------ stepping (shared by runs and the env)
+    def begin(
+        self,
+        ground_acc: np.ndarray,
+        *,
+        control_period: float | None = None,
+        exosystem: Exosystem | None = None,
+        d0=None,
+        d_dot0=None,
+    ) -> int:
+        """Start an episode; returns its number of control periods.
 
-    def _check(self, t: float, d: np.ndarray) -> Divergence | None:
+        Parameters
+        ----------
+        ground_acc : (N,) ndarray, m/s²
+            Ground acceleration on the physics grid t_k = k h (see :meth:`ground_on_grid`).
+        control_period : float, s
+            A whole multiple of the physics step h (default h).
+        exosystem : Exosystem, optional
+            Exogenous disturbance ω0 applied to the storeys.
+        d0, d_dot0 : (n,) array_like, optional
+            Initial relative state (default rest).
+        """
+        a = np.asarray(ground_acc, float)
+        if a.ndim != 1 or a.size < 2:
+            raise ValueError("ground_acc must be a 1-D array with at least two samples")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"ground_acc has a non-finite sample at index {int(np.argmax(~np.isfinite(a)))}")
+        dt_c = self.h if control_period is None else float(control_period)
+        sub = int(round(dt_c / self.h))
+        if sub < 1 or abs(sub * self.h - dt_c) > 1e-9 * dt_c:
+            raise ValueError(f"control period {dt_c} s must be a whole multiple of the physics step {self.h} s")
+        self.sub = sub
+        self.control_period = sub * self.h
+        self.nctrl = (a.size - 1) // sub
+        nphys = self.nctrl * sub
+        self._a = a[: nphys + 1]
+        self._slope = np.diff(self._a) / self.h
+        self._w0 = exosystem.omega0((np.arange(nphys) + 0.5) * self.h) if exosystem is not None else None
+        self.k = 0
+        self.reset(a[0], d0, d_dot0)
+        return self.nctrl
+
+    @property
+    def time(self) -> float:
+        """Time of the current control sample t_k, s."""
+        return self.k * self.control_period
+
+    @property
+    def done(self) -> bool:
+        return self.k >= self.nctrl
+
+    def relative_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current (d, ḋ), (n,) each, m and m/s, relative to the ground (copies)."""
+        return self.data.qpos[self._qadr], self.data.qvel[self._vadr]
+
+    def clip_force(self, U: np.ndarray) -> np.ndarray:
+        """U limited to the actuators' force range (what the actuators will apply)."""
+        m = self.model
+        lim = m.actuator_forcelimited[self._u_ids].astype(bool)
+        if not lim.any():
+            return U
+        rng = m.actuator_forcerange[self._u_ids]
+        return np.where(lim, np.clip(U, rng[:, 0], rng[:, 1]), U)
+
+    def advance(self, U=None) -> dict:
+        """Hold the storey forces ``U`` (n,) N over one control period and step the physics.
+
+        Returns what the sensors saw at t_k with U applied: ``acc_abs`` (n,), ``drift`` (n,), ``ground_acc``,
+        ``U`` (applied, after force limits) and ``omega0`` (n,).
+        """
+        if self.done:
+            raise RuntimeError("the episode is over: call begin() again")
+        m, d = self.model, self.data
+        if U is not None:
+            d.ctrl[self._u_ids] = self.clip_force(np.asarray(U, float))
+        base = self.k * self.sub
+        drive, act_adr, vadr = self._drive_id, self._drive_act, self._vadr
+        sample = None
+        for j in range(self.sub):
+            p = base + j
+            d.ctrl[drive] = self._slope[p]
+            d.act[act_adr] = self._a[p]  # exact: no round-off accumulates in the activation
+            if self._w0 is not None:
+                d.qfrc_applied[vadr] = self._w0[p]
+            mujoco.mj_step(m, d)
+            if j == 0:  # after a step the sensors describe its start: t_k, with U_k applied
+                sd = d.sensordata
+                sample = {
+                    "acc_abs": sd[self._acc_adr],
+                    "drift": sd[self._drift_adr],
+                    "ground_acc": float(sd[self._gacc_adr]),
+                    "U": d.actuator_force[self._u_ids],
+                    "omega0": self._w0[p] if self._w0 is not None else np.zeros(self.n),
+                }
+        self.k += 1
+        return sample
+
+    def check(self, U=None) -> Divergence | None:
+        """A :class:`Divergence` if the current state (or the requested force ``U``) has run away."""
+        t = self.time
+        d = self.data.qpos[self._qadr]
+        for w, what in ((mujoco.mjtWarning.mjWARN_BADQACC, "acceleration"), (mujoco.mjtWarning.mjWARN_BADCTRL, "control")):
+            if self.data.warning[w].number > 0:
+                i = int(np.nanargmax(np.where(np.isfinite(d), np.abs(d), np.inf)))
+                return Divergence(t, i + 1, float(d[i]), f"MuJoCo reported a non-finite or huge {what}")
         bad = ~np.isfinite(d)
-        if self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
-            return Divergence(t, 1 + int(np.argmax(bad | (np.abs(d) == np.nanmax(np.abs(d))))), float("nan"),
-                              "MuJoCo reported an unstable (non-finite or huge) acceleration")
         if bad.any():
             i = int(np.argmax(bad))
             return Divergence(t, i + 1, float(d[i]), "non-finite displacement")
@@ -227,6 +334,13 @@ class ShearFrameSim:
             i = int(np.argmax(np.abs(d)))
             return Divergence(t, i + 1, float(d[i]),
                               f"|d_{i + 1}| = {abs(d[i]):.3g} m exceeds the divergence limit {self.divergence_limit:g} m")
+        if U is not None:
+            U = np.asarray(U, float)
+            huge = ~np.isfinite(U) | (np.abs(U) > _MAX_FORCE)
+            if huge.any():
+                i = int(np.argmax(huge))
+                return Divergence(t, i + 1, float(d[i]),
+                                  f"the controller asked for a non-finite or huge force on storey {i + 1}: {U[i]:.3g} N")
         return None
 
     # ------------------------------------------------------------------ runs
@@ -244,8 +358,8 @@ class ShearFrameSim:
         Parameters
         ----------
         ground_acc : (N,) ndarray, m/s²
-            Ground acceleration at the physics grid t_k = k h (use :meth:`physics_grid` and the record's
-            piecewise-linear interpolation). The run lasts (N − 1) h.
+            Ground acceleration at the physics grid t_k = k h (use :meth:`ground_on_grid`). The run lasts
+            (N − 1) h, rounded down to whole control periods.
         controller : Controller, optional
             None: uncontrolled (stepped entirely in C by ``mujoco.rollout``).
         control_period : float, s, optional
@@ -255,27 +369,12 @@ class ShearFrameSim:
         progress : bool
             Show a progress bar (closed loop only).
         """
-        a = np.asarray(ground_acc, float)
-        if a.ndim != 1 or a.size < 2:
-            raise ValueError("ground_acc must be a 1-D array with at least two samples")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"ground_acc has a non-finite sample at index {int(np.argmax(~np.isfinite(a)))}")
-        dt_c = self.h if control_period is None else float(control_period)
-        sub = int(round(dt_c / self.h))
-        if sub < 1 or abs(sub * self.h - dt_c) > 1e-9 * dt_c:
-            raise ValueError(f"control period {dt_c} s must be a whole multiple of the physics step {self.h} s")
-        nphys = a.size - 1
-        nctrl = nphys // sub
-        nphys = nctrl * sub
-        slope = np.diff(a[: nphys + 1]) / self.h
-        h = self.h
-        t_mid = (np.arange(nphys) + 0.5) * h
-        w0 = exosystem.omega0(t_mid) if exosystem is not None else None
         start = _time.perf_counter()
-        if controller is None and sub == 1:
-            res = self._run_rollout(a, slope, w0)
+        self.begin(ground_acc, control_period=control_period, exosystem=exosystem)
+        if controller is None and self.sub == 1:
+            res = self._run_rollout()
         else:
-            res = self._run_loop(a, slope, w0, controller, sub, nctrl, progress)
+            res = self._run_loop(controller, progress)
         res.wall_time = _time.perf_counter() - start
         return res
 
@@ -285,35 +384,49 @@ class ShearFrameSim:
             k: np.zeros(N) for k in ("ground_disp", "ground_vel", "ground_acc")
         }
 
-    def _finish(self, out, N, h_c, diagnostics, divergence, name) -> SimResult:
-        t = np.arange(N) * h_c
+    def _finish(self, out, N, diagnostics, divergence, name) -> SimResult:
+        t = np.arange(N) * self.control_period
         out = {k: v[:N] for k, v in out.items()}
         base_shear = out["d"] @ self._kg + out["d_dot"] @ self._cg
         return SimResult(t=t, base_shear=base_shear, diagnostics={k: np.asarray(v[:N]) for k, v in diagnostics.items()},
-                         divergence=divergence, controller=name, **out)
+                         divergence=divergence, controller=name, masses=np.diag(self.structure.M).copy(),
+                         heights=np.asarray(self.structure.heights).copy(), **out)
 
-    def _run_rollout(self, a, slope, w0) -> SimResult:
+    def _final_sample(self, k, out):
+        """Row k from MjData after a forward pass at the final state (nothing is stepped)."""
+        d = self.data
+        mujoco.mj_forward(self.model, d)
+        out["d"][k] = d.qpos[self._qadr]
+        out["d_dot"][k] = d.qvel[self._vadr]
+        out["acc_abs"][k] = d.sensordata[self._acc_adr]
+        out["drift"][k] = d.sensordata[self._drift_adr]
+        out["ground_disp"][k] = d.qpos[self._g_qadr]
+        out["ground_vel"][k] = d.qvel[self._g_vadr]
+        out["ground_acc"][k] = d.sensordata[self._gacc_adr]
+        out["U"][k] = d.actuator_force[self._u_ids]
+        if self._w0 is not None:
+            out["omega0"][k] = self._w0[-1]
+
+    def _run_rollout(self) -> SimResult:
         """Uncontrolled episode stepped in C: no Python in the loop."""
         m, d = self.model, self.data
-        n, N = self.n, slope.size
-        self.reset(a[0])
+        N = self._slope.size
         spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         state0 = np.zeros(mujoco.mj_stateSize(m, spec))
         mujoco.mj_getState(m, d, state0, spec)
         cspec = mujoco.mjtState.mjSTATE_CTRL
         ncols = m.nu
-        if w0 is not None:
+        if self._w0 is not None:
             cspec = cspec | mujoco.mjtState.mjSTATE_QFRC_APPLIED
             ncols += m.nv
         control = np.zeros((N, ncols))
-        control[:, self._drive_id] = slope
-        if w0 is not None:
-            control[:, m.nu + self._vadr] = w0
+        control[:, self._drive_id] = self._slope
+        if self._w0 is not None:
+            control[:, m.nu + self._vadr] = self._w0
         state, sensordata = mujoco.rollout.rollout(m, [d], state0, control[None], control_spec=cspec)
         state, sensordata = state[0], sensordata[0]
         # Sensors after step k describe the state before it (t_k); the states are those after it (t_{k+1}).
         out = self._alloc(N + 1)
-        d.time = 0.0
         qpos_adr = 1  # FULLPHYSICS = [time, qpos, qvel, act, ...]
         qvel_adr = 1 + m.nq
         out["d"][1:] = state[:, qpos_adr + self._qadr]
@@ -323,36 +436,31 @@ class ShearFrameSim:
         out["acc_abs"][:N] = sensordata[:, self._acc_adr]
         out["drift"][:N] = sensordata[:, self._drift_adr]
         out["ground_acc"][:N] = sensordata[:, self._gacc_adr]
-        if w0 is not None:
-            out["omega0"][:N] = w0
-            out["omega0"][N] = w0[-1]
-        # Last sample: bring MjData to the final state and evaluate the sensors there.
+        if self._w0 is not None:
+            out["omega0"][:N] = self._w0
         mujoco.mj_setState(m, d, state[-1], spec)
-        d.ctrl[self._drive_id] = slope[-1]
-        mujoco.mj_forward(m, d)
-        out["acc_abs"][N] = d.sensordata[self._acc_adr]
-        out["drift"][N] = d.sensordata[self._drift_adr]
-        out["ground_acc"][N] = d.sensordata[self._gacc_adr]
+        d.ctrl[self._drive_id] = self._slope[-1]
+        self.k = self.nctrl
+        self._final_sample(N, out)
         bad = ~np.isfinite(out["d"]) | (np.abs(out["d"]) > self.divergence_limit)
-        divergence = None
         if bad.any():
-            k, i = np.argwhere(bad)[0]
-            divergence = self._check(k * self.h, out["d"][k])
-            return self._finish(out, int(k) + 1, self.h, {}, divergence, "uncontrolled")
-        return self._finish(out, N + 1, self.h, {}, None, "uncontrolled")
+            k = int(np.argwhere(bad)[0][0])
+            mujoco.mj_setState(m, d, state[k - 1] if k > 0 else state0, spec)
+            self.k = k
+            return self._finish(out, k, {}, self.check(), "uncontrolled")
+        return self._finish(out, N + 1, {}, None, "uncontrolled")
 
-    def _run_loop(self, a, slope, w0, controller, sub, nctrl, progress) -> SimResult:
-        m, d = self.model, self.data
-        h_c = sub * self.h
-        self.reset(a[0])
+    def _run_loop(self, controller, progress) -> SimResult:
+        nctrl = self.nctrl
         name = "uncontrolled" if controller is None else getattr(controller, "name", type(controller).__name__)
         if controller is not None:
-            controller.reset(h_c)
+            controller.reset(self.control_period)
         out = self._alloc(nctrl + 1)
         diagnostics: dict[str, np.ndarray] = {}
-        qadr, vadr, u_ids, drive = self._qadr, self._vadr, self._u_ids, self._drive_id
-        ctrl, qfrc, act = d.ctrl, d.qfrc_applied, d.act
-        drive_act = self._drive_act
+        d = self.data
+        qadr, vadr, gq, gv = self._qadr, self._vadr, self._g_qadr, self._g_vadr
+        od, ov, ogd, ogv = out["d"], out["d_dot"], out["ground_disp"], out["ground_vel"]
+        oacc, odr, oga, oU, ow = out["acc_abs"], out["drift"], out["ground_acc"], out["U"], out["omega0"]
         bar = None
         if progress:
             from tqdm import tqdm
@@ -360,51 +468,45 @@ class ShearFrameSim:
             bar = tqdm(total=nctrl, desc=name, unit="step", mininterval=0.5, leave=False)
         divergence = None
         N = nctrl + 1
-        U = np.zeros(self.n)
-        for k in range(nctrl + 1):
-            t = k * h_c
+        U = None
+        for k in range(nctrl):
             dk = d.qpos[qadr]
             vk = d.qvel[vadr]
-            divergence = self._check(t, dk)
+            if controller is not None:
+                U = controller(k * self.control_period, dk, vk)
+            divergence = self.check(U)
             if divergence is not None:
                 N = k
                 break
-            out["d"][k] = dk
-            out["d_dot"][k] = vk
-            out["ground_disp"][k] = d.qpos[self._g_qadr]
-            out["ground_vel"][k] = d.qvel[self._g_vadr]
+            od[k] = dk
+            ov[k] = vk
+            ogd[k] = d.qpos[gq]
+            ogv[k] = d.qvel[gv]
             if controller is not None:
-                U = controller(t, dk, vk)
-                ctrl[u_ids] = U
                 for key, val in controller.diagnostics().items():
-                    if key not in diagnostics:
-                        diagnostics[key] = np.zeros((nctrl + 1,) + np.shape(val))
-                    diagnostics[key][k] = val
-            if k == nctrl:
-                mujoco.mj_forward(m, d)
-                self._sample(k, out)
-                out["U"][k] = d.actuator_force[u_ids]
-                if w0 is not None:
-                    out["omega0"][k] = w0[-1]
-                break
-            base = k * sub
-            for j in range(sub):
-                p = base + j
-                ctrl[drive] = slope[p]
-                act[drive_act] = a[p]  # exact, no round-off accumulation
-                if w0 is not None:
-                    qfrc[vadr] = w0[p]
-                mujoco.mj_step(m, d)
-                if j == 0:
-                    # Sensors after a step describe its start: t_k with U_k applied.
-                    out["U"][k] = d.actuator_force[u_ids]
-                    out["acc_abs"][k] = d.sensordata[self._acc_adr]
-                    out["drift"][k] = d.sensordata[self._drift_adr]
-                    out["ground_acc"][k] = d.sensordata[self._gacc_adr]
-                    if w0 is not None:
-                        out["omega0"][k] = w0[p]
+                    arr = diagnostics.get(key)
+                    if arr is None:
+                        arr = diagnostics[key] = np.zeros((nctrl + 1,) + np.shape(val))
+                    arr[k] = val
+            smp = self.advance(U)
+            oacc[k] = smp["acc_abs"]
+            odr[k] = smp["drift"]
+            oga[k] = smp["ground_acc"]
+            oU[k] = smp["U"]
+            ow[k] = smp["omega0"]
             if bar is not None:
                 bar.update(1)
+        else:
+            divergence = self.check()
+            if divergence is None:
+                self._final_sample(nctrl, out)
+                if controller is not None:  # the controller's view of the final state, for the logs
+                    U = controller(nctrl * self.control_period, d.qpos[qadr], d.qvel[vadr])
+                    for key, val in controller.diagnostics().items():
+                        if key in diagnostics:
+                            diagnostics[key][nctrl] = val
+            else:
+                N = nctrl
         if bar is not None:
             bar.close()
-        return self._finish(out, N, h_c, diagnostics, divergence, name)
+        return self._finish(out, N, diagnostics, divergence, name)

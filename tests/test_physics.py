@@ -98,9 +98,18 @@ def test_divergence_is_reported_not_nan(paper, elcentro):
     assert res.diverged
     div = res.divergence
     assert 0 < div.time < 10.0 and 1 <= div.storey <= 4
-    assert "divergence limit" in div.reason and "storey" in str(div)
+    assert ("divergence limit" in div.reason or "huge force" in div.reason) and "storey" in str(div)
     assert np.all(np.isfinite(res.d)) and res.t[-1] < div.time + 1e-12
     assert np.max(np.abs(res.d)) <= sim.divergence_limit
+
+
+def test_divergence_limit_is_detected(paper, elcentro):
+    sim = ShearFrameSim(paper, divergence_limit=0.05)  # storey 4 exceeds 5 cm at ~2.5 s under El Centro
+    res = sim.run_record(elcentro.truncated(10.0), controller=Uncontrolled(4))
+    assert res.divergence.storey in (3, 4) and "exceeds the divergence limit 0.05 m" in res.divergence.reason
+    assert np.max(np.abs(res.d)) <= 0.05
+    res2 = sim.run_record(elcentro.truncated(10.0))  # the C rollout path reports the same
+    assert res2.divergence.time == pytest.approx(res.divergence.time) and res2.divergence.storey == res.divergence.storey
 
 
 def test_bad_ground_input():
