@@ -1,0 +1,598 @@
+"""Gymnasium environment ``dobc_mj/ShearFrame-v0``: storey forces against an earthquake, in MuJoCo.
+
+The physics is :class:`dobc_mj.simulation.ShearFrameSim` (the one simulation code path of the project: the
+env only decides *what* to apply and *what* to report). ``run_episode`` drives the env with a
+:class:`dobc_mj.control.Controller`, so that the baselines run through the env can be compared with the
+direct simulation.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import os
+from typing import Any
+
+import gymnasium
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+import dobc_mj  # noqa: F401  (registers dobc_mj/ShearFrame-v0)
+from dobc_mj.control import Controller
+from dobc_mj.disturbance import Exosystem, paper_exosystem
+from dobc_mj.ground_motion import DEFAULT_RECORD, G, GroundMotion, load_record
+from dobc_mj.mjcf import scene_xml
+from dobc_mj.simulation import DEFAULT_TIMESTEP, ShearFrameSim
+from dobc_mj.structure import Structure, paper_building
+
+__all__ = [
+    "ShearFrameEnv",
+    "run_episode",
+    "DEFAULT_CONTROL_PERIOD",
+    "DEFAULT_FORCE_RATIO",
+    "DEFAULT_DRIFT_RATIO_REF",
+    "DEFAULT_ACC_REF",
+    "RESET_OPTIONS",
+]
+
+#: Default control period, s (200 Hz; 5 physics steps of 1 ms). The shortest modal period of the paper's
+#: building is 0.194 s, i.e. ~39 samples per period; the zero-order hold costs ω·dt/2 ≈ 4.6° at 32 rad/s.
+DEFAULT_CONTROL_PERIOD = 5e-3
+#: Default actuator force limit per storey as a fraction of that storey's weight m_i·g (nominal masses).
+#: Half the weight holds a storey rigid against the ground's inertial load m_i·ẍg up to 0.5 g (El Centro:
+#: 0.319 g), which DOBC+TSMC needs: it cancels that load and the structure's own stiffness. The default LQR
+#: baseline peaks at 0.28 m_i g (storeys 3–4, El Centro), so it is never clipped by this limit.
+DEFAULT_FORCE_RATIO = 0.5
+#: Drift-ratio scale of the reward, (d_i − d_{i−1}) / h_i (0.5 %, a usual serviceability limit).
+DEFAULT_DRIFT_RATIO_REF = 0.005
+#: Absolute-acceleration scale of the reward, m/s² (≈ 0.1 g).
+DEFAULT_ACC_REF = 1.0
+#: Keys accepted by ``reset(options=...)``; each overrides the constructor default for that episode only.
+RESET_OPTIONS = (
+    "record", "scale", "duration", "tail", "perturbation", "perturbation_which", "disturbance", "xi0",
+    "d0", "d_dot0",
+)  # fmt: skip
+
+_CACHE_SIZE = 16  # ground-motion arrays kept per env
+
+
+class ShearFrameEnv(gymnasium.Env):
+    r"""
+    ## Description
+
+    A linear n-storey shear frame (default: the paper's four-storey building, masses 1e6 kg, stiffnesses
+    1e9 N/m) stands on a ground that moves with a recorded earthquake (default El Centro 1940 N-S, 0.319 g).
+    One actuator per storey applies a horizontal force U_i between the storey and the ground, held over a
+    control period (zero-order hold). Optionally the storeys also feel the exogenous disturbance
+    ω0 = V ξ, ξ̇ = W ξ of the paper (Assumption A1). The plant may be perturbed (all of M, C, K; K and C; or M
+    only) while a controller keeps its nominal model. The task is to keep inter-storey drifts and absolute
+    accelerations small with little force.
+
+    The equation of motion is (1) of the paper, in coordinates relative to the ground:
+    M d̈ + C ḋ + K d = U + ω0 − M·1·ẍg. MuJoCo integrates it (RK4, default 1 ms) through
+    :class:`dobc_mj.simulation.ShearFrameSim`; every env step runs ``control_period / timestep`` physics
+    steps with the ground acceleration linear between physics steps.
+
+    ## Action Space
+
+    ``Box(-1, 1, (n,), float64)``: each storey's force as a fraction of its force limit. The env clips the
+    action to [−1, 1] and applies U_i = a_i · F_i, where F_i is ``force_limit`` (default
+    ``DEFAULT_FORCE_RATIO`` · m_i g = 0.5 m_i g: 10.30 MN for storeys 1–2 and 5.15 MN for storeys 3–4 of the
+    paper's building). The actuators' MJCF ``forcerange`` is the same limit.
+
+    | Num   | Action                                   | Min | Max | XML element (motor) | Unit |
+    |-------|------------------------------------------|-----|-----|---------------------|------|
+    | i − 1 | force on storey i (i = 1 … n), U_i / F_i | -1  | 1   | ``u_i`` on ``x_i``  | 1 (× F_i N) |
+
+    ## Observation Space
+
+    ``Box(-inf, inf, (2n [+1] [+n],), float64)``, in this order (the default has the first 2n entries only):
+
+    | Num           | Observation                                    | Min  | Max | XML element            | Unit |
+    |---------------|------------------------------------------------|------|-----|------------------------|------|
+    | i − 1         | d_i, storey i displacement relative to ground  | -Inf | Inf | joint ``x_i`` (``d_i``) | m    |
+    | n + i − 1     | ḋ_i, storey i velocity relative to ground      | -Inf | Inf | joint ``x_i`` (``v_i``) | m/s  |
+    | 2n            | ẍg, ground acceleration (``obs_ground_acc``)   | -Inf | Inf | ``ground_acc``         | m/s² |
+    | 2n[+1] + i − 1| ẍa,i, storey i absolute acc. (``obs_acc_abs``) | -Inf | Inf | ``acc_i`` (x axis)     | m/s² |
+
+    (i = 1 … n; ``d_i``, ``v_i`` are jointpos/jointvel sensors, ``ground_acc``, ``acc_i`` accelerometers.)
+
+    All channels are sampled at the time t_k of the observation. The accelerations at t_k are those with the
+    previous force U_{k−1} still held (what an accelerometer reads just before the new command; U = 0 at
+    reset). ``obs_noise_std`` adds independent Gaussian noise (std per channel, in the channel's unit, from
+    ``self.np_random``); ``obs_delay`` = m delivers the (noisy) measurement of m control periods ago (the
+    initial measurement is repeated for the first m steps). The noise-free, undelayed values are in ``info``.
+
+    ## Rewards
+
+    reward = reward_drift + reward_acc + reward_ctrl, each term reported in ``info``:
+
+    - ``reward_drift`` = −drift_weight · mean_i ((d_i − d_{i−1}) / (h_i · drift_ratio_ref))², drifts at
+      t_{k+1}, the state the action led to (h_i storey height; drift_ratio_ref default 0.005);
+    - ``reward_acc`` = −acc_weight · mean_i (ẍa,i / acc_ref)², the absolute accelerations at t_k with the
+      new force U_k applied (its instantaneous effect; acc_ref default 1 m/s²);
+    - ``reward_ctrl`` = −ctrl_weight · mean_i (U_i / F_i)², U the force applied over [t_k, t_{k+1}).
+
+    Defaults: drift_weight = 1, acc_weight = 1, ctrl_weight = 0.1. Uncontrolled under El Centro (default settings) the
+    drift and acceleration terms average −0.42 and −2.64 per step.
+
+    ## Starting State
+
+    The ground and the structure at rest at the origin (d = ḋ = 0) unless ``d0`` / ``d_dot0`` are given in
+    the reset options; the ground acceleration starts at the record's first sample. Nothing is random at
+    reset except the sensor noise: the episode is set by the options (record, scale, perturbation,
+    disturbance), so a seed fixes the whole trajectory.
+
+    ## Episode End
+
+    - Truncation: at the end of the ground motion (record, optionally cut to ``duration`` s and followed by
+      ``tail`` s of free vibration). An episode of T s has exactly floor(T / control_period) steps (T rounded
+      to the physics grid).
+    - Termination: when the structure diverges (:meth:`ShearFrameSim.check`): |d_i| above
+      ``divergence_limit`` (default the building's total height), a non-finite state, or MuJoCo's
+      bad-acceleration warning. ``info`` then holds ``divergence`` (message), ``divergence_time`` (s),
+      ``divergence_storey`` (1-based) and ``divergence_value`` (m).
+
+    ## Arguments
+
+    ``gymnasium.make("dobc_mj/ShearFrame-v0", **kwargs)`` after ``import envs`` (or ``import dobc_mj``):
+
+    | Parameter            | Type | Default | Description |
+    |----------------------|------|---------|-------------|
+    | ``structure``        | Structure | ``paper_building()`` | nominal structure (n storeys) |
+    | ``record``           | str, path or GroundMotion | ``"elcentro"`` | ground motion (shipped name or file) |
+    | ``scale``            | float | 1.0 | factor on the ground acceleration |
+    | ``duration``         | float or None | None | keep only the first ``duration`` s of the record |
+    | ``tail``             | float | 0.0 | seconds of free vibration (zero ground acceleration) appended |
+    | ``control_period``   | float | 0.005 | s, a whole multiple of ``timestep`` |
+    | ``timestep``         | float | 0.001 | physics step h, s (RK4) |
+    | ``force_limit``      | float, (n,) or None | None → 0.5 m_i g | F_i, N |
+    | ``perturbation``     | float | 0.0 | plant matrices scaled by 1 + perturbation |
+    | ``perturbation_which`` | "MCK", "KC", "M" | "MCK" | which matrices are perturbed |
+    | ``disturbance``      | bool or Exosystem | False | exogenous ω0 (True: the paper's W, V) |
+    | ``xi0``              | (q,) or None | None → ones | ξ(0) of the exosystem |
+    | ``divergence_limit`` | float or None | None → total height | |d_i| that terminates, m |
+    | ``obs_ground_acc``   | bool | False | append ẍg to the observation |
+    | ``obs_acc_abs``      | bool | False | append the absolute storey accelerations |
+    | ``obs_noise_std``    | float or (obs_dim,) | 0.0 | Gaussian sensor noise std per channel |
+    | ``obs_delay``        | int | 0 | measurement delay in control periods |
+    | ``drift_weight``, ``acc_weight``, ``ctrl_weight`` | float | 1, 1, 0.1 | reward weights |
+    | ``drift_ratio_ref``, ``acc_ref`` | float | 0.005, 1.0 m/s² | reward scales |
+    | ``render_mode``      | None or "rgb_array" | None | offscreen MuJoCo rendering |
+    | ``camera``           | "iso" or "front" | "iso" | scene camera |
+    | ``width``, ``height``| int | 640, 480 | image size (≤ 1280 × 720) |
+    | ``render_magnification`` | float | 1.0 | drawing only: displacements relative to the ground × this |
+
+    ``reset(seed=..., options=...)`` accepts the keys of :data:`RESET_OPTIONS` (``record``, ``scale``,
+    ``duration``, ``tail``, ``perturbation``, ``perturbation_which``, ``disturbance``, ``xi0``, ``d0``,
+    ``d_dot0``); each overrides the constructor's value for that episode only. Simulations are cached per
+    perturbation (force limit and timestep are fixed per env), ground motions per (record, scale, duration,
+    tail), so resets are cheap.
+
+    ``info`` (every step): ``t`` (t_{k+1}, s), ``d``, ``d_dot``, ``drift`` (n,) at t_{k+1} (true values);
+    ``sample_t`` (t_k, s), ``acc_abs`` (n,) m/s², ``ground_acc`` m/s², ``U`` (n,) N (applied),
+    ``omega0`` (n,) N at t_k; the three reward terms. ``reset`` returns ``t``, ``d``, ``d_dot``, ``drift``,
+    ``record``, ``n_steps``.
+
+    ## Version History
+
+    - v0: initial version (MuJoCo 4.0, Gymnasium 1.4).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / DEFAULT_CONTROL_PERIOD)}
+
+    def __init__(
+        self,
+        structure: Structure | None = None,
+        *,
+        record: str | os.PathLike | GroundMotion = DEFAULT_RECORD,
+        scale: float = 1.0,
+        duration: float | None = None,
+        tail: float = 0.0,
+        control_period: float = DEFAULT_CONTROL_PERIOD,
+        timestep: float = DEFAULT_TIMESTEP,
+        force_limit=None,
+        perturbation: float = 0.0,
+        perturbation_which: str = "MCK",
+        disturbance: bool | Exosystem = False,
+        xi0=None,
+        divergence_limit: float | None = None,
+        obs_ground_acc: bool = False,
+        obs_acc_abs: bool = False,
+        obs_noise_std=0.0,
+        obs_delay: int = 0,
+        drift_weight: float = 1.0,
+        acc_weight: float = 1.0,
+        ctrl_weight: float = 0.1,
+        drift_ratio_ref: float = DEFAULT_DRIFT_RATIO_REF,
+        acc_ref: float = DEFAULT_ACC_REF,
+        render_mode: str | None = None,
+        camera: str = "iso",
+        width: int = 640,
+        height: int = 480,
+        render_magnification: float = 1.0,
+    ):
+        self.structure = paper_building() if structure is None else structure
+        if not isinstance(self.structure, Structure):
+            raise ValueError(f"structure must be a dobc_mj Structure, got {type(self.structure).__name__}")
+        self.n = n = self.structure.n
+        masses = np.diag(self.structure.M)
+
+        self.timestep = _positive("timestep", timestep)
+        self.control_period = _positive("control_period", control_period)
+        sub = round(self.control_period / self.timestep)
+        if sub < 1 or abs(sub * self.timestep - self.control_period) > 1e-9 * self.control_period:
+            raise ValueError(
+                f"control_period {control_period} s must be a whole multiple of the physics timestep {timestep} s"
+            )
+        if force_limit is None:
+            F = DEFAULT_FORCE_RATIO * masses * G
+        else:
+            F = np.array(np.broadcast_to(np.asarray(force_limit, float), (n,)))
+            if not np.all(np.isfinite(F)) or np.any(F <= 0):
+                raise ValueError(f"force_limit must be positive and finite (N), one value or {n}, got {force_limit!r}")
+        F.setflags(write=False)
+        self.force_limit = F
+        self.divergence_limit = None if divergence_limit is None else _positive("divergence_limit", divergence_limit)
+
+        self._defaults = {
+            "record": record,
+            "scale": scale,
+            "duration": duration,
+            "tail": tail,
+            "perturbation": perturbation,
+            "perturbation_which": perturbation_which,
+            "disturbance": disturbance,
+            "xi0": xi0,
+            "d0": None,
+            "d_dot0": None,
+        }
+
+        self.obs_ground_acc = bool(obs_ground_acc)
+        self.obs_acc_abs = bool(obs_acc_abs)
+        self.obs_dim = 2 * n + int(self.obs_ground_acc) + n * int(self.obs_acc_abs)
+        std = np.array(obs_noise_std, dtype=float)
+        if std.ndim == 0:
+            std = np.full(self.obs_dim, float(std))
+        if std.shape != (self.obs_dim,) or not np.all(np.isfinite(std)) or np.any(std < 0):
+            raise ValueError(
+                f"obs_noise_std must be one value or {self.obs_dim} finite values >= 0 (one per observation "
+                f"channel), got {obs_noise_std!r}"
+            )
+        std.setflags(write=False)
+        self.obs_noise_std = std
+        if isinstance(obs_delay, bool) or not isinstance(obs_delay, (int, np.integer)) or obs_delay < 0:
+            raise ValueError(f"obs_delay must be an integer number of control periods >= 0, got {obs_delay!r}")
+        self.obs_delay = int(obs_delay)
+
+        self.drift_weight = _nonnegative("drift_weight", drift_weight)
+        self.acc_weight = _nonnegative("acc_weight", acc_weight)
+        self.ctrl_weight = _nonnegative("ctrl_weight", ctrl_weight)
+        self.drift_ref = _positive("drift_ratio_ref", drift_ratio_ref) * np.asarray(self.structure.heights, float)
+        self.acc_ref = _positive("acc_ref", acc_ref)
+
+        self.action_space = spaces.Box(-1.0, 1.0, (n,), dtype=np.float64)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), dtype=np.float64)
+
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+        if camera not in ("iso", "front"):
+            raise ValueError(f"camera must be 'iso' or 'front' (the scene's cameras), got {camera!r}")
+        self.camera = camera
+        self.width, self.height = int(width), int(height)
+        if not (0 < self.width <= 1280 and 0 < self.height <= 720):
+            raise ValueError(f"image size {width}x{height} must fit the offscreen buffer 1280x720")
+        self.render_magnification = float(render_magnification)
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.control_period}
+
+        self._sims: dict[tuple, ShearFrameSim] = {}
+        self._motions: collections.OrderedDict = collections.OrderedDict()
+        self._renderer = None
+        self._render_data = None
+        self.sim: ShearFrameSim | None = None
+        self._active = False
+        # Validate the defaults (and load the default record) now rather than at the first reset.
+        self._ground(self._sim_for(0.0, "MCK"), self._episode_settings({}))
+
+    # ------------------------------------------------------------------ episode set-up
+    def _episode_settings(self, options: dict) -> dict:
+        unknown = set(options) - set(RESET_OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; accepted: {', '.join(RESET_OPTIONS)}")
+        s = {**self._defaults, **options}
+        s["scale"] = float(s["scale"])
+        if not math.isfinite(s["scale"]):
+            raise ValueError(f"scale must be finite, got {s['scale']!r}")
+        if s["duration"] is not None:
+            s["duration"] = _positive("duration", s["duration"])
+        s["tail"] = _nonnegative("tail", s["tail"])
+        s["perturbation"] = float(s["perturbation"])
+        which = str(s["perturbation_which"]).upper()
+        if which not in {"MCK", "KC", "CK", "M"}:
+            raise ValueError(f"perturbation_which must be one of MCK, KC, M; got {s['perturbation_which']!r}")
+        s["perturbation_which"] = "KC" if which == "CK" else which
+        if not s["perturbation"] > -1:
+            raise ValueError(f"perturbation must be > -1 (matrices stay positive), got {s['perturbation']}")
+        s["exosystem"] = self._exosystem(s["disturbance"], s["xi0"])
+        for key in ("d0", "d_dot0"):
+            if s[key] is not None:
+                v = np.asarray(s[key], float)
+                if v.shape != (self.n,) or not np.all(np.isfinite(v)):
+                    raise ValueError(f"{key} must be {self.n} finite values (m or m/s), got {s[key]!r}")
+                s[key] = v
+        return s
+
+    def _exosystem(self, disturbance, xi0) -> Exosystem | None:
+        if disturbance is False or disturbance is None:
+            return None
+        if disturbance is True:
+            exo = paper_exosystem(xi0)
+        elif isinstance(disturbance, Exosystem):
+            exo = disturbance if xi0 is None else disturbance.with_xi0(xi0)
+        else:
+            raise ValueError(f"disturbance must be True, False or an Exosystem, got {disturbance!r}")
+        if exo.V.shape[0] != self.n:
+            raise ValueError(f"the exosystem's V has {exo.V.shape[0]} rows but the structure has {self.n} storeys")
+        return exo
+
+    def _sim_for(self, factor: float, which: str) -> ShearFrameSim:
+        key = (0.0, "MCK") if factor == 0 else (factor, which)
+        sim = self._sims.get(key)
+        if sim is None:
+            plant = self.structure if factor == 0 else self.structure.perturbed(factor, which)
+            sim = ShearFrameSim(
+                plant, timestep=self.timestep, force_limit=self.force_limit, divergence_limit=self.divergence_limit
+            )
+            self._sims[key] = sim
+        return sim
+
+    def _ground(self, sim: ShearFrameSim, s: dict) -> tuple[np.ndarray, str]:
+        rec = s["record"]
+        rec_key = rec if isinstance(rec, GroundMotion) else str(rec)  # a GroundMotion hashes by identity
+        key = (rec_key, s["scale"], s["duration"], s["tail"])
+        hit = self._motions.get(key)
+        if hit is not None:
+            self._motions.move_to_end(key)
+            return hit
+        motion = rec if isinstance(rec, GroundMotion) else load_record(rec)
+        if s["scale"] != 1.0:
+            motion = motion.scaled(s["scale"])
+        if s["duration"] is not None:
+            motion = motion.truncated(s["duration"])
+        if s["tail"] > 0:
+            motion = motion.with_tail(s["tail"])
+        _, a = sim.ground_on_grid(motion)
+        a.setflags(write=False)
+        value = (a, motion.name)
+        self._motions[key] = value
+        if len(self._motions) > _CACHE_SIZE:
+            self._motions.popitem(last=False)
+        return value
+
+    # ------------------------------------------------------------------ measurements
+    def _measure(self, d: np.ndarray, d_dot: np.ndarray) -> np.ndarray:
+        """Noise-free observation at the current time (accelerations with the held force)."""
+        parts = [d, d_dot]
+        if self.obs_ground_acc or self.obs_acc_abs:
+            sim = self.sim
+            mujoco.mj_forward(sim.model, sim.data)  # sensors at t_k; the next mj_step recomputes everything
+            sd = sim.data.sensordata
+            if self.obs_ground_acc:
+                parts.append(sd[self._gacc_adr : self._gacc_adr + 1])
+            if self.obs_acc_abs:
+                parts.append(sd[self._acc_adr])
+        return np.concatenate(parts)
+
+    def _observe(self, d, d_dot) -> np.ndarray:
+        z = self._measure(d, d_dot)
+        if np.any(self.obs_noise_std > 0):
+            z = z + self.np_random.normal(0.0, 1.0, self.obs_dim) * self.obs_noise_std
+        if self.obs_delay == 0:
+            return z
+        self._buffer.append(z)
+        return self._buffer[0].copy()
+
+    @staticmethod
+    def _drift(d: np.ndarray) -> np.ndarray:
+        return np.diff(d, prepend=0.0)
+
+    # ------------------------------------------------------------------ Gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        s = self._episode_settings(options or {})
+        sim = self._sim_for(s["perturbation"], s["perturbation_which"])
+        a, name = self._ground(sim, s)
+        self.sim = sim
+        m = sim.model
+        self._acc_adr = np.array([m.sensor_adr[m.sensor(f"acc_{i + 1}").id] for i in range(self.n)])
+        self._gacc_adr = int(m.sensor_adr[m.sensor("ground_acc").id])
+        self.n_steps = sim.begin(
+            a, control_period=self.control_period, exosystem=s["exosystem"], d0=s["d0"], d_dot0=s["d_dot0"]
+        )
+        self.record_name = name
+        self._active = self.n_steps > 0
+        self._buffer = collections.deque(maxlen=self.obs_delay + 1)
+        d, d_dot = sim.relative_state()
+        obs = self._observe(d, d_dot)
+        if self.obs_delay:
+            while len(self._buffer) < self._buffer.maxlen:  # the initial measurement until the first arrives
+                self._buffer.appendleft(self._buffer[0])
+            obs = self._buffer[0].copy()
+        info = {"t": sim.time, "d": d.copy(), "d_dot": d_dot.copy(), "drift": self._drift(d),
+                "record": name, "n_steps": self.n_steps}  # fmt: skip
+        return obs, info
+
+    def step(self, action):
+        if self.sim is None:
+            raise RuntimeError("call reset() before step()")
+        if not self._active:
+            raise RuntimeError("the episode is over (truncated or diverged): call reset()")
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (self.n,):
+            raise ValueError(f"action must have {self.n} entries (one per storey), got shape {np.shape(action)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action has a non-finite entry: {a}")
+        U = np.clip(a, -1.0, 1.0) * self.force_limit
+        sim = self.sim
+        sample = sim.advance(U)
+        d, d_dot = sim.relative_state()
+        drift = self._drift(d)
+        r_drift = -self.drift_weight * float(np.mean((drift / self.drift_ref) ** 2))
+        r_acc = -self.acc_weight * float(np.mean((sample["acc_abs"] / self.acc_ref) ** 2))
+        r_ctrl = -self.ctrl_weight * float(np.mean((sample["U"] / self.force_limit) ** 2))
+        reward = r_drift + r_acc + r_ctrl
+        divergence = sim.check()
+        terminated = divergence is not None
+        truncated = (not terminated) and sim.done
+        self._active = not (terminated or truncated)
+        obs = self._observe(d, d_dot)
+        info = {
+            "t": sim.time,
+            "d": d.copy(),
+            "d_dot": d_dot.copy(),
+            "drift": drift,
+            "sample_t": sim.time - sim.control_period,
+            "acc_abs": sample["acc_abs"].copy(),
+            "ground_acc": sample["ground_acc"],
+            "U": sample["U"].copy(),
+            "omega0": np.array(sample["omega0"], float),
+            "reward_drift": r_drift,
+            "reward_acc": r_acc,
+            "reward_ctrl": r_ctrl,
+        }
+        if terminated:
+            info |= {
+                "divergence": str(divergence),
+                "divergence_time": divergence.time,
+                "divergence_storey": divergence.storey,
+                "divergence_value": divergence.value,
+            }
+        return obs, reward, terminated, truncated, info
+
+    @property
+    def time(self) -> float:
+        """Time t_k of the current state, s (0 before the first reset)."""
+        return 0.0 if self.sim is None else self.sim.time
+
+    # ------------------------------------------------------------------ rendering
+    def _scene(self) -> mujoco.MjModel:
+        """The scene (floor, light, cameras) around the nominal building: drawing only."""
+        nominal = self._sim_for(0.0, "MCK")
+        H = float(np.sum(self.structure.heights))
+        xml = scene_xml("building.xml", self.n, H)
+        return mujoco.MjModel.from_xml_string(xml, assets={"building.xml": nominal.xml.encode()})
+
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            model = self._scene()
+            self._renderer = mujoco.Renderer(model, self.height, self.width)
+            self._render_data = mujoco.MjData(model)
+        rm, rd = self._renderer.model, self._render_data
+        rd.qpos[:] = 0
+        if self.sim is not None:
+            src = self.sim.model
+            for name in ["ground_joint"] + [f"x_{i + 1}" for i in range(self.n)]:
+                q = float(self.sim.data.qpos[src.jnt_qposadr[src.joint(name).id]])
+                if name != "ground_joint":
+                    q *= self.render_magnification
+                rd.qpos[rm.jnt_qposadr[rm.joint(name).id]] = q
+        mujoco.mj_kinematics(rm, rd)
+        mujoco.mj_camlight(rm, rd)  # camera poses (mj_kinematics alone leaves them at the origin)
+        self._renderer.update_scene(rd, camera=self.camera)
+        return self._renderer.render().copy()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+            self._render_data = None
+
+
+def _positive(name: str, value) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return v
+
+
+def _nonnegative(name: str, value) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v >= 0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return v
+
+
+def run_episode(
+    env: gymnasium.Env, controller: Controller, seed: int | None = None, options: dict | None = None
+) -> dict[str, Any]:
+    """Drive ``env`` with ``controller`` for one episode and return the trajectory.
+
+    The controller is reset with the env's control period; at every step it receives the current time t_k
+    and the *observed* (noisy, delayed if so configured) d = obs[:n], ḋ = obs[n:2n], and its force U_k (N)
+    is sent as the action U_k / F_i (the env clips it to the force limit).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A ``ShearFrameEnv``, possibly wrapped (``gymnasium.make``).
+    controller : Controller
+    seed : int, optional
+    options : dict, optional
+        Reset options (see :data:`RESET_OPTIONS`).
+
+    Returns
+    -------
+    dict
+        N = number of steps taken. ``t`` (N+1,) s; ``d``, ``d_dot``, ``drift`` (N+1, n) m, m/s, m (true
+        state at t_0 … t_N); ``obs`` (N+1, obs_dim); ``action``, ``U`` (applied, N), ``U_requested`` (N),
+        ``acc_abs`` (m/s²), ``omega0`` (N) — each (N, n), and ``ground_acc`` (N,) m/s², at t_0 … t_{N−1};
+        ``reward``, ``reward_drift``, ``reward_acc``, ``reward_ctrl`` (N,); ``diagnostics``: dict of
+        (N, ...) controller signals; ``terminated``, ``truncated`` (bool); ``divergence`` (str or None).
+    """
+    base = env.unwrapped
+    if not isinstance(base, ShearFrameEnv):
+        raise ValueError(f"run_episode needs a ShearFrameEnv, got {type(base).__name__}")
+    n, F = base.n, base.force_limit
+    controller.reset(base.control_period)
+    obs, info = env.reset(seed=seed, options=options)
+    t, d, d_dot, drift, observations = [info["t"]], [info["d"]], [info["d_dot"]], [info["drift"]], [obs]
+    steps = collections.defaultdict(list)
+    diagnostics = collections.defaultdict(list)
+    terminated = truncated = False
+    divergence = None
+    while not (terminated or truncated):
+        U_req = np.asarray(controller(base.time, obs[:n].copy(), obs[n : 2 * n].copy()), float)
+        if not np.all(np.isfinite(U_req)):
+            divergence = f"the controller asked for a non-finite force at t = {base.time:.3f} s: {U_req}"
+            break
+        for key, val in controller.diagnostics().items():
+            diagnostics[key].append(np.asarray(val))
+        action = U_req / F
+        obs, reward, terminated, truncated, info = env.step(action)
+        steps["action"].append(action)
+        steps["U_requested"].append(U_req)
+        steps["reward"].append(reward)
+        for key in ("U", "acc_abs", "omega0", "ground_acc", "reward_drift", "reward_acc", "reward_ctrl"):
+            steps[key].append(info[key])
+        t.append(info["t"])
+        d.append(info["d"])
+        d_dot.append(info["d_dot"])
+        drift.append(info["drift"])
+        observations.append(obs)
+        if terminated:
+            divergence = info["divergence"]
+    N = len(t) - 1
+    out = {"t": np.array(t), "d": np.array(d), "d_dot": np.array(d_dot), "drift": np.array(drift),
+           "obs": np.array(observations)}  # fmt: skip
+    shapes = {"action": (n,), "U_requested": (n,), "U": (n,), "acc_abs": (n,), "omega0": (n,)}
+    for key in ("action", "U_requested", "U", "acc_abs", "omega0", "ground_acc", "reward", "reward_drift",
+                "reward_acc", "reward_ctrl"):  # fmt: skip
+        out[key] = np.array(steps[key], float).reshape((N,) + shapes.get(key, ()))
+    out["diagnostics"] = {k: np.array(v) for k, v in diagnostics.items()}
+    out |= {"terminated": bool(terminated), "truncated": bool(truncated), "divergence": divergence}
+    return out
