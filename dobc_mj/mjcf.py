@@ -130,6 +130,9 @@ def building_xml(
         '      <default class="slab">',
         f'        <geom size="{_num(_SLAB_HALF[0])} {_num(_SLAB_HALF[1])} {_num(_SLAB_THICK)}" rgba="0.75 0.72 0.65 1"/>',
         "      </default>",
+        '      <default class="column">',
+        '        <geom type="capsule" size="0.25" mass="0" rgba="0.55 0.55 0.6 1"/>',
+        "      </default>",
         '      <default class="ground">',
         f'        <geom size="{_num(_SLAB_HALF[0] * 1.5)} {_num(_SLAB_HALF[1] * 1.5)} {_num(_SLAB_THICK)}" rgba="0.45 0.4 0.35 1"/>',
         "      </default>",
@@ -156,8 +159,15 @@ def building_xml(
             f'        <joint name="x_{i + 1}"{attrs}/>',
             f'        <geom name="slab_{i + 1}" class="slab" mass="{_num(masses[i])}"/>',
             f'        <site name="site_{i + 1}"/>',
-            "      </body>",
         ]
+        # Columns down to the storey below: drawing only (massless, no contacts).
+        hz = _num(-structure.heights[i] + _SLAB_THICK)
+        for c, (sx, sy) in enumerate(((1, 1), (-1, 1), (-1, -1), (1, -1))):
+            x, y = _num(sx * (_SLAB_HALF[0] - 0.4)), _num(sy * (_SLAB_HALF[1] - 0.4))
+            lines.append(
+                f'        <geom name="column_{i + 1}_{c + 1}" class="column" fromto="{x} {y} {_num(-_SLAB_THICK)} {x} {y} {hz}"/>'
+            )
+        lines.append("      </body>")
     lines += ["    </body>", "  </worldbody>", "", "  <tendon>"]
     lines.append('    <fixed name="drift_1">')
     lines.append('      <joint joint="x_1" coef="1"/>')
@@ -223,7 +233,7 @@ def scene_xml(model_file: str = PAPER_MODEL_FILE, n: int = 4, total_height: floa
             f'    <light name="sun" pos="0 -20 {_num(2 * h + 10)}" dir="0 0.5 -1" directional="true"/>',
             '    <geom name="floor" type="plane" size="40 40 0.1" pos="0 0 -0.2" material="grid" contype="0" conaffinity="0"/>',
             f'    <camera name="front" pos="0 {_num(-3 * h)} {_num(h / 2)}" xyaxes="1 0 0 0 0 1"/>',
-            f'    <camera name="iso" pos="{_num(2 * h)} {_num(-2 * h)} {_num(1.5 * h)}" xyaxes="1 1 0 -0.4 0.4 0.8"/>',
+            f'    <camera name="iso" pos="{_num(1.9 * h)} {_num(-1.9 * h)} {_num(1.2 * h)}" mode="targetbody" target="storey_{max(1, n // 2)}"/>',
             "  </worldbody>",
             "</mujoco>",
             "",

@@ -14,6 +14,6 @@
     <light name="sun" pos="0 -20 34" dir="0 0.5 -1" directional="true"/>
     <geom name="floor" type="plane" size="40 40 0.1" pos="0 0 -0.2" material="grid" contype="0" conaffinity="0"/>
     <camera name="front" pos="0 -36 6" xyaxes="1 0 0 0 0 1"/>
-    <camera name="iso" pos="24 -24 18" xyaxes="1 1 0 -0.4 0.4 0.8"/>
+    <camera name="iso" pos="22.799999999999997 -22.799999999999997 14.399999999999999" mode="targetbody" target="storey_2"/>
   </worldbody>
 </mujoco>

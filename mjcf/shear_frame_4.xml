@@ -23,6 +23,9 @@
       <default class="slab">
         <geom size="4 4 0.15" rgba="0.75 0.72 0.65 1"/>
       </default>
+      <default class="column">
+        <geom type="capsule" size="0.25" mass="0" rgba="0.55 0.55 0.6 1"/>
+      </default>
       <default class="ground">
         <geom size="6 6 0.15" rgba="0.45 0.4 0.35 1"/>
       </default>
@@ -41,21 +44,37 @@
         <joint name="x_1" stiffness="700000000" damping="1575000"/>
         <geom name="slab_1" class="slab" mass="2100000"/>
         <site name="site_1"/>
+        <geom name="column_1_1" class="column" fromto="3.6 3.6 -0.15 3.6 3.6 -2.85"/>
+        <geom name="column_1_2" class="column" fromto="-3.6 3.6 -0.15 -3.6 3.6 -2.85"/>
+        <geom name="column_1_3" class="column" fromto="-3.6 -3.6 -0.15 -3.6 -3.6 -2.85"/>
+        <geom name="column_1_4" class="column" fromto="3.6 -3.6 -0.15 3.6 -3.6 -2.85"/>
       </body>
       <body name="storey_2" pos="0 0 6">
         <joint name="x_2"/>
         <geom name="slab_2" class="slab" mass="2100000"/>
         <site name="site_2"/>
+        <geom name="column_2_1" class="column" fromto="3.6 3.6 -0.15 3.6 3.6 -2.85"/>
+        <geom name="column_2_2" class="column" fromto="-3.6 3.6 -0.15 -3.6 3.6 -2.85"/>
+        <geom name="column_2_3" class="column" fromto="-3.6 -3.6 -0.15 -3.6 -3.6 -2.85"/>
+        <geom name="column_2_4" class="column" fromto="3.6 -3.6 -0.15 3.6 -3.6 -2.85"/>
       </body>
       <body name="storey_3" pos="0 0 9">
         <joint name="x_3"/>
         <geom name="slab_3" class="slab" mass="1050000"/>
         <site name="site_3"/>
+        <geom name="column_3_1" class="column" fromto="3.6 3.6 -0.15 3.6 3.6 -2.85"/>
+        <geom name="column_3_2" class="column" fromto="-3.6 3.6 -0.15 -3.6 3.6 -2.85"/>
+        <geom name="column_3_3" class="column" fromto="-3.6 -3.6 -0.15 -3.6 -3.6 -2.85"/>
+        <geom name="column_3_4" class="column" fromto="3.6 -3.6 -0.15 3.6 -3.6 -2.85"/>
       </body>
       <body name="storey_4" pos="0 0 12">
         <joint name="x_4" damping="1575000"/>
         <geom name="slab_4" class="slab" mass="1050000"/>
         <site name="site_4"/>
+        <geom name="column_4_1" class="column" fromto="3.6 3.6 -0.15 3.6 3.6 -2.85"/>
+        <geom name="column_4_2" class="column" fromto="-3.6 3.6 -0.15 -3.6 3.6 -2.85"/>
+        <geom name="column_4_3" class="column" fromto="-3.6 -3.6 -0.15 -3.6 -3.6 -2.85"/>
+        <geom name="column_4_4" class="column" fromto="3.6 -3.6 -0.15 3.6 -3.6 -2.85"/>
       </body>
     </body>
   </worldbody>
