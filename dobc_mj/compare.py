@@ -1,0 +1,668 @@
+"""``dobc-mj compare``: every controller scored on the same episodes with the ASCE benchmark criteria.
+
+An *episode* is (record, scale, perturbation): the plant is the paper building perturbed as asked, shaken by
+the scaled record, with the exogenous disturbance ω0 of :func:`dobc_mj.disturbance.paper_exosystem` applied
+(unless turned off). Every controller runs every episode with its design on the **nominal** building, and
+each episode is also run uncontrolled: that run is the reference the criteria J1–J6, J13 are normalised by
+(:func:`dobc_mj.metrics.benchmark_criteria`). Episodes run in parallel processes; a task is a small picklable
+:class:`EpisodeTask` and the worker builds the plant, the record and the controller (by name) itself.
+
+A run that diverges does not stop the suite: its row has ``status == "diverged"``, every J is ``inf`` and the
+divergence time, storey and reason are reported. A numerical failure raised inside an episode (ValueError,
+ArithmeticError, RuntimeError) gives ``status == "error"`` and J = NaN; an uncontrolled reference that
+diverged gives ``status == "reference diverged"`` and J = NaN for the controlled runs of that episode.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import json
+import math
+import multiprocessing
+import os
+import re
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import CRITERIA, ResponseMetrics, benchmark_criteria, response_metrics
+
+__all__ = [
+    "DEFAULT_RECORDS",
+    "PERTURBATION_PRESETS",
+    "DEFAULT_PERTURBATIONS",
+    "ROW_FIELDS",
+    "Perturbation",
+    "EpisodeTask",
+    "parse_perturbation",
+    "controller_names",
+    "run_suite",
+    "divergence_counts",
+    "summarize",
+    "format_table",
+    "write_outputs",
+    "add_compare_parser",
+]
+
+#: The four classic far- and near-field records of the structural-control benchmarks.
+DEFAULT_RECORDS = ("elcentro", "hachinohe", "northridge", "kobe")
+#: Default output folder of the CLI.
+DEFAULT_OUTPUT = "./dobc-mj-output/compare"
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """A plant perturbation: the matrices in ``which`` scaled by 1 + ``factor`` (see ``Structure.perturbed``).
+
+    Attributes
+    ----------
+    label : str
+        Name used in tables (e.g. ``"-25% MCK"``).
+    factor : float
+        Relative change, > −1.
+    which : {"MCK", "KC", "M"}
+    """
+
+    label: str
+    factor: float
+    which: str = "MCK"
+
+    def __post_init__(self):
+        which = str(self.which).upper()
+        if which == "CK":
+            which = "KC"
+        if which not in {"MCK", "KC", "M"}:
+            raise ValueError(f"perturbation {self.label!r}: 'which' must be one of MCK, KC, M; got {self.which!r}")
+        factor = float(self.factor)
+        if not (math.isfinite(factor) and factor > -1):
+            raise ValueError(f"perturbation {self.label!r}: factor must be finite and > -1, got {self.factor!r}")
+        object.__setattr__(self, "which", which)
+        object.__setattr__(self, "factor", factor)
+
+    def plant(self, nominal):
+        """The perturbed :class:`~dobc_mj.structure.Structure` (``nominal`` itself when factor = 0)."""
+        return nominal if self.factor == 0 else nominal.perturbed(self.factor, self.which)
+
+
+def _label(factor: float, which: str) -> str:
+    return "nominal" if factor == 0 else f"{100 * factor:+g}% {which}"
+
+
+#: Named perturbations: the paper's −25 % / +50 % read as all of M, C, K; K and C only; M only.
+PERTURBATION_PRESETS = {
+    p.label: p
+    for p in [Perturbation("nominal", 0.0, "MCK")]
+    + [Perturbation(_label(f, w), f, w) for w in ("MCK", "KC", "M") for f in (-0.25, 0.5)]
+}
+#: Default of :func:`run_suite` and the CLI: nominal and the paper's perturbations of M, C and K together.
+DEFAULT_PERTURBATIONS = tuple(PERTURBATION_PRESETS[k] for k in ("nominal", "-25% MCK", "+50% MCK"))
+
+_PERTURBATION_RE = re.compile(r"^([+-]?\d+(?:\.\d*)?|[+-]?\.\d+)%(MCK|KC|CK|M)$", re.IGNORECASE)
+
+
+def parse_perturbation(spec) -> Perturbation:
+    """A :class:`Perturbation` from a preset name, a ``"±P%WHICH"`` string, a (label, factor, which) tuple.
+
+    Strings ignore spaces and case: ``"nominal"``, ``"-25% MCK"``, ``"+50%kc"``, ``"+10%M"``.
+    """
+    if isinstance(spec, Perturbation):
+        return spec
+    if isinstance(spec, str):
+        text = spec.replace(" ", "").replace("\u2212", "-")
+        if text.lower() == "nominal":
+            return PERTURBATION_PRESETS["nominal"]
+        m = _PERTURBATION_RE.match(text)
+        if m is None:
+            raise ValueError(
+                f"unknown perturbation {spec!r}: expected 'nominal' or '±P%WHICH' with WHICH in MCK, KC, M "
+                f"(presets: {', '.join(PERTURBATION_PRESETS)})"
+            )
+        factor = float(m.group(1)) / 100.0
+        which = {"CK": "KC"}.get(m.group(2).upper(), m.group(2).upper())
+        return Perturbation(_label(factor, which), factor, which)
+    try:
+        label, factor, which = spec
+    except (TypeError, ValueError):
+        raise ValueError(f"a perturbation must be a name, a Perturbation or (label, factor, which); got {spec!r}")
+    return Perturbation(str(label), factor, which)
+
+
+# ---------------------------------------------------------------------------------------------- controllers
+def _registry():
+    """(CONTROLLER_NAMES, make_controller) of :mod:`dobc_mj.controllers`."""
+    from .controllers import CONTROLLER_NAMES, make_controller
+
+    return tuple(CONTROLLER_NAMES), make_controller
+
+
+def controller_names() -> tuple[str, ...]:
+    """Names accepted by ``--controllers`` (``dobc_mj.controllers.CONTROLLER_NAMES``)."""
+    return _registry()[0]
+
+
+# ---------------------------------------------------------------------------------------------- episodes
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One simulation, described by names and numbers only (picklable, hashable).
+
+    Attributes
+    ----------
+    controller : str or None
+        Controller name; None is the uncontrolled reference (stepped by ``mujoco.rollout``).
+    record : str
+        Record name or path for :func:`dobc_mj.ground_motion.load_record`.
+    scale : float
+        Factor applied to the record.
+    perturbation : Perturbation
+        Of the plant; the controller keeps the nominal building.
+    duration : float or None, s
+        Keep only the first ``duration`` s of the record.
+    disturbance : bool
+        Apply the exogenous disturbance ω0.
+    xi0 : tuple of float or None
+        ξ(0) of the exosystem (None: the default).
+    timestep : float, s
+        Physics step.
+    control_period : float or None, s
+        Control period (None: the physics step).
+    force_limit : float or None, N
+        Actuator saturation.
+    """
+
+    controller: str | None
+    record: str
+    scale: float
+    perturbation: Perturbation
+    duration: float | None = None
+    disturbance: bool = True
+    xi0: tuple | None = None
+    timestep: float = 1e-3
+    control_period: float | None = None
+    force_limit: float | None = None
+
+    @property
+    def episode(self) -> tuple:
+        """The key shared by a controlled run and its uncontrolled reference."""
+        return (self.record, self.scale, self.perturbation.label)
+
+    def reference(self) -> "EpisodeTask":
+        """The uncontrolled run of the same episode."""
+        return EpisodeTask(None, self.record, self.scale, self.perturbation, self.duration, self.disturbance,
+                           self.xi0, self.timestep, self.control_period, self.force_limit)
+
+
+@functools.lru_cache(maxsize=None)
+def _nominal():
+    from .structure import paper_building
+
+    return paper_building()
+
+
+@functools.lru_cache(maxsize=16)
+def _motion(record: str, scale: float, duration: float | None):
+    from .ground_motion import load_record
+
+    motion = load_record(record)
+    if scale != 1.0:
+        motion = motion.scaled(scale)
+    if duration is not None:
+        motion = motion.truncated(duration)
+    return motion
+
+
+@functools.lru_cache(maxsize=None)
+def _controller(name: str):
+    """One controller per name and process (designs such as H∞ solve an LMI); reset before every run."""
+    return _registry()[1](name, _nominal())
+
+
+def run_episode(task: EpisodeTask) -> dict:
+    """Simulate ``task`` and reduce it to :class:`~dobc_mj.metrics.ResponseMetrics` (runs in a worker).
+
+    Returns
+    -------
+    dict
+        ``metrics`` (ResponseMetrics or None), ``wall_time`` (s, simulation only) and ``error`` (str or None).
+    """
+    from .disturbance import paper_exosystem
+    from .simulation import ShearFrameSim
+
+    start = time.perf_counter()
+    try:
+        plant = task.perturbation.plant(_nominal())
+        motion = _motion(task.record, task.scale, task.duration)
+        exo = paper_exosystem(None if task.xi0 is None else np.array(task.xi0)) if task.disturbance else None
+        ctrl = None if task.controller is None else _controller(task.controller)
+        sim = ShearFrameSim(plant, timestep=task.timestep, force_limit=task.force_limit)
+        res = sim.run_record(motion, controller=ctrl, control_period=task.control_period, exosystem=exo)
+        return {"metrics": response_metrics(res), "wall_time": res.wall_time, "error": None}
+    except (ValueError, ArithmeticError, RuntimeError) as exc:  # numerical failure: report, do not stop the suite
+        return {"metrics": None, "wall_time": time.perf_counter() - start, "error": f"{type(exc).__name__}: {exc}"}
+
+
+def _execute(tasks: list[EpisodeTask], workers: int, progress: bool) -> dict:
+    from tqdm import tqdm
+
+    results = {}
+    # Longest records first so that the pool is not left waiting on one long episode at the end.
+    order = sorted(tasks, key=lambda k: -_motion(k.record, k.scale, k.duration).duration)
+    with tqdm(total=len(order), desc="compare", unit="episode", disable=not progress, mininterval=0.5) as bar:
+        if workers <= 1:
+            for task in order:
+                results[task] = run_episode(task)
+                bar.update(1)
+            return results
+        # spawn: workers start clean (no inherited threads or MuJoCo state) and import what they need.
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(workers, len(order)), mp_context=ctx) as pool:
+            futures = {pool.submit(run_episode, task): task for task in order}
+            for fut in as_completed(futures):
+                results[futures[fut]] = fut.result()
+                bar.update(1)
+    return results
+
+
+#: Columns of a result row, in table order.
+ROW_FIELDS = (
+    "controller", "record", "scale", "perturbation", "factor", "which", "duration_s", "disturbance",
+    *CRITERIA,
+    "status", "diverged", "diverged_at_s", "diverged_storey", "reason",
+    "peak_drift_ratio", "peak_acc_abs", "peak_inertial_base_shear", "peak_force", "peak_power", "wall_time_s",
+)  # fmt: skip
+
+
+def _row(name: str, task: EpisodeTask, out: dict, ref: dict) -> dict:
+    p = task.perturbation
+    m: ResponseMetrics | None = out["metrics"]
+    row = {
+        "controller": name, "record": task.record, "scale": float(task.scale), "perturbation": p.label,
+        "factor": p.factor, "which": p.which, "duration_s": None, "disturbance": bool(task.disturbance),
+    }  # fmt: skip
+    nan, inf = float("nan"), float("inf")
+    J = dict.fromkeys(CRITERIA, nan)
+    div = {"diverged": False, "diverged_at_s": None, "diverged_storey": None, "reason": None}
+    peaks = dict.fromkeys(("peak_drift_ratio", "peak_acc_abs", "peak_inertial_base_shear", "peak_force", "peak_power"))
+    if m is None:
+        status, div["reason"] = "error", out["error"]
+    else:
+        ref_m = ref["metrics"]
+        row["duration_s"] = ref_m.duration if ref_m is not None and not ref_m.diverged else m.duration
+        peaks.update(
+            peak_drift_ratio=float(np.max(m.peak_drift_ratio)), peak_acc_abs=float(np.max(m.peak_acc_abs)),
+            peak_inertial_base_shear=m.peak_inertial_base_shear, peak_force=float(np.max(m.peak_U)),
+            peak_power=m.peak_power,
+        )  # fmt: skip
+        if m.diverged:
+            status = "diverged"
+            J = dict.fromkeys(CRITERIA, inf)
+            d = m.divergence
+            div.update(diverged=True, diverged_at_s=float(d.time), diverged_storey=int(d.storey), reason=d.reason)
+        elif ref["metrics"] is None:
+            status, div["reason"] = "error", f"uncontrolled reference failed: {ref['error']}"
+        elif ref["metrics"].diverged:
+            status, div["reason"] = "reference diverged", f"uncontrolled reference {ref['metrics'].divergence}"
+        else:
+            status = "ok"
+            J = {k: float(v) for k, v in benchmark_criteria(m, ref["metrics"]).as_dict().items()}
+    return row | J | {"status": status} | div | peaks | {"wall_time_s": float(out["wall_time"])}
+
+
+def run_suite(
+    controllers=None,
+    records=DEFAULT_RECORDS,
+    scales=(1.0,),
+    perturbations=DEFAULT_PERTURBATIONS,
+    duration: float | None = None,
+    workers: int | None = os.cpu_count(),
+    progress: bool = True,
+    *,
+    disturbance: bool = True,
+    xi0=None,
+    timestep: float = 1e-3,
+    control_period: float | None = None,
+    force_limit: float | None = None,
+) -> list[dict]:
+    """Run every (controller × record × scale × perturbation) episode and its uncontrolled reference.
+
+    Parameters
+    ----------
+    controllers : sequence of str, optional
+        Names of :func:`controller_names` (default all). ``"uncontrolled"`` is scored from the reference
+        run itself (J1–J6 = 1, J11 = J13 = 0).
+    records : sequence of str
+        Record names or paths (:func:`dobc_mj.ground_motion.load_record`).
+    scales : sequence of float
+        Factors applied to every record.
+    perturbations : sequence
+        Presets, ``"±P%WHICH"`` strings, :class:`Perturbation` or (label, factor, which) tuples.
+    duration : float, s, optional
+        Truncate every record (quick runs).
+    workers : int, optional
+        Worker processes (default ``os.cpu_count()``; 1 runs in this process).
+    progress : bool
+        tqdm bar over episodes.
+    disturbance : bool
+        Apply the exogenous disturbance ω0 (paper's W, V) in every run, controlled and uncontrolled.
+    xi0 : (4,) array_like, optional
+        ξ(0) of the exosystem.
+    timestep, control_period : float, s
+        Physics step and control period (default: the physics step).
+    force_limit : float, N, optional
+        Actuator saturation for every controller.
+
+    Notes
+    -----
+    With ``workers > 1`` the workers are *spawned*: they import the caller's main module, so a script must
+    call this under ``if __name__ == "__main__":``.
+
+    Returns
+    -------
+    list of dict
+        One row per controlled run with the keys :data:`ROW_FIELDS` (see the module docstring for
+        ``status``). Order: controllers, records, scales, perturbations as given.
+    """
+    names, _ = _registry()
+    controllers = list(dict.fromkeys(names if controllers is None else controllers))
+    if not controllers:
+        raise ValueError("no controller to compare")
+    unknown = [c for c in controllers if c not in names]
+    if unknown:
+        raise ValueError(f"unknown controller(s) {', '.join(map(repr, unknown))}; expected some of {', '.join(names)}")
+    records = list(dict.fromkeys(str(r) for r in records))
+    scales = list(dict.fromkeys(float(s) for s in scales))
+    perts = [parse_perturbation(p) for p in perturbations]
+    for what, seq in (("record", records), ("scale", scales), ("perturbation", perts)):
+        if not seq:
+            raise ValueError(f"no {what} to run")
+    labels = [p.label for p in perts]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"perturbation labels must be distinct, got {labels}")
+    if duration is not None and not (math.isfinite(float(duration)) and float(duration) > 0):
+        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+    h = float(timestep)
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"timestep must be a positive number of seconds, got {timestep!r}")
+    if control_period is not None:
+        sub = round(float(control_period) / h)
+        if sub < 1 or abs(sub * h - float(control_period)) > 1e-9 * float(control_period):
+            raise ValueError(f"control period {control_period} s must be a whole multiple of the timestep {h} s")
+    for r in records:  # fail early (and in this process) on a bad record, scale or duration
+        for s in scales:
+            _motion(r, s, None if duration is None else float(duration))
+    workers = max(1, int(os.cpu_count() or 1) if workers is None else int(workers))
+    common = dict(duration=None if duration is None else float(duration), disturbance=bool(disturbance),
+                  xi0=None if xi0 is None else tuple(float(x) for x in np.ravel(xi0)), timestep=float(timestep),
+                  control_period=None if control_period is None else float(control_period),
+                  force_limit=None if force_limit is None else float(force_limit))  # fmt: skip
+    plan = [(c, EpisodeTask(c, r, s, p, **common)) for c in controllers for r in records for s in scales for p in perts]
+    refs = {t.episode: t.reference() for _, t in plan}
+    tasks = list(refs.values()) + [t for c, t in plan if c != "uncontrolled"]
+    results = _execute(tasks, workers, progress)
+    rows = []
+    for c, t in plan:
+        ref = results[refs[t.episode]]
+        rows.append(_row(c, t, ref if c == "uncontrolled" else results[t], ref))
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------- reports
+def divergence_counts(rows: list[dict]) -> dict[str, int]:
+    """Number of diverged runs per controller (every controller of ``rows`` appears, possibly with 0)."""
+    out: dict[str, int] = {}
+    for r in rows:
+        out[r["controller"]] = out.get(r["controller"], 0) + (r["status"] == "diverged")
+    return out
+
+
+def summarize(rows: list[dict]) -> list[dict]:
+    """Per controller: episode counts and, as in the benchmarks, the worst (max) of each J.
+
+    The max runs over the episodes with ``status == "ok"``; diverged and failed runs are counted
+    separately (``diverged``, ``errors``). A J is None when no episode of the controller finished.
+    """
+    out = []
+    for name in dict.fromkeys(r["controller"] for r in rows):
+        mine = [r for r in rows if r["controller"] == name]
+        ok = [r for r in mine if r["status"] == "ok"]
+        s = {"controller": name, "episodes": len(mine), "ok": len(ok),
+             "diverged": sum(r["status"] == "diverged" for r in mine),
+             "errors": sum(r["status"] in ("error", "reference diverged") for r in mine)}  # fmt: skip
+        for k in CRITERIA:
+            s[f"max_{k}"] = max((r[k] for r in ok), default=None)
+        out.append(s)
+    return out
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        if math.isnan(v):
+            return "nan"
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _markdown(header: list[str], body: list[list]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(_fmt(v) for v in line) + " |" for line in body]
+    return "\n".join(lines)
+
+
+def format_table(rows: list[dict], *, summary: bool = True) -> str:
+    """Markdown: the per-controller summary (optional) and one line per run."""
+    parts = []
+    if summary:
+        summ = summarize(rows)
+        header = ["controller", "episodes", "diverged", "errors"] + [f"max {k}" for k in CRITERIA]
+        parts.append(_markdown(header, [[s["controller"], s["episodes"], s["diverged"], s["errors"]]
+                                        + [s[f"max_{k}"] for k in CRITERIA] for s in summ]))  # fmt: skip
+    header = ["controller", "record", "scale", "perturbation", *CRITERIA, "status", "wall s"]
+    body = []
+    for r in rows:
+        status = r["status"]
+        if status == "diverged":
+            status = f"diverged at {r['diverged_at_s']:.3f} s, storey {r['diverged_storey']}"
+        body.append([r["controller"], r["record"], r["scale"], r["perturbation"], *(r[k] for k in CRITERIA),
+                     status, r["wall_time_s"]])  # fmt: skip
+    parts.append(_markdown(header, body))
+    return "\n\n".join(parts)
+
+
+def _csv_value(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)  # round-trips exactly ('inf' and 'nan' included)
+    return str(v)
+
+
+def _plot(rows: list[dict], path: Path) -> None:
+    """Grouped bars: one panel per criterion, controllers on x, one bar per record.
+
+    Bars show the first perturbation and scale of the suite (nominal by default); whiskers span all
+    perturbations and scales; a red × marks a controller/record with a diverged run.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.transforms as mtransforms
+
+    ctrls = list(dict.fromkeys(r["controller"] for r in rows))
+    recs = list(dict.fromkeys(r["record"] for r in rows))
+    base_pert, base_scale = rows[0]["perturbation"], rows[0]["scale"]
+    multi = len({(r["perturbation"], r["scale"]) for r in rows}) > 1
+    fig, axes = plt.subplots(2, 4, figsize=(17, 7.5), constrained_layout=True)
+    width = 0.8 / len(recs)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, k in zip(axes.flat, CRITERIA):
+        trans = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
+        finite = []
+        for j, rec in enumerate(recs):
+            xs = np.arange(len(ctrls)) + (j - (len(recs) - 1) / 2) * width
+            for x, c in zip(xs, ctrls):
+                sel = [r for r in rows if r["controller"] == c and r["record"] == rec]
+                vals = [r[k] for r in sel if r["status"] == "ok"]
+                finite += vals
+                base = [r[k] for r in sel if r["perturbation"] == base_pert and r["scale"] == base_scale
+                        and r["status"] == "ok"]  # fmt: skip
+                if base:
+                    ax.bar(x, base[0], width, color=colors[j % len(colors)])
+                if multi and vals:
+                    ax.plot([x, x], [min(vals), max(vals)], color="k", lw=1)
+                if any(r["status"] == "diverged" for r in sel):
+                    ax.plot(x, 0.96, "x", color="red", ms=8, mew=2, transform=trans, clip_on=False)
+        pos = [v for v in finite if v > 0]
+        if pos and max(pos) / min(pos) > 50:
+            ax.set_yscale("log")
+        if k in CRITERIA[:6]:
+            ax.axhline(1.0, color="0.4", ls="--", lw=0.8)
+        ax.set_title(k)
+        ax.set_xticks(np.arange(len(ctrls)), ctrls, rotation=30, ha="right")
+        ax.grid(axis="y", alpha=0.3)
+    from matplotlib.patches import Patch
+
+    handles = [Patch(color=colors[j % len(colors)], label=rec) for j, rec in enumerate(recs)]
+    axes.flat[0].legend(handles=handles, fontsize=8)
+    note = f"bars: {base_pert}, scale {base_scale:g}"
+    if multi:
+        note += "; whiskers: range over perturbations and scales"
+    fig.suptitle(f"ASCE benchmark criteria (J < 1: response reduced vs uncontrolled). {note}; red x: diverged run")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_outputs(rows: list[dict], folder) -> dict[str, Path]:
+    """Write ``compare.md`` (summary + table), ``compare.csv`` (every column) and ``compare.png``.
+
+    Returns
+    -------
+    dict
+        ``{"markdown": Path, "csv": Path, "figure": Path}``.
+    """
+    if not rows:
+        raise ValueError("write_outputs: no rows to write")
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = {"markdown": folder / "compare.md", "csv": folder / "compare.csv", "figure": folder / "compare.png"}
+    r0 = rows[0]
+    counts = divergence_counts(rows)
+    md = [
+        "# Controller comparison: ASCE benchmark criteria",
+        "",
+        "Criteria as defined in docs/criteria.md (Ohtori et al. 2004): J1–J6 normalised by the uncontrolled run "
+        "of the same episode (J < 1: response reduced), J11 peak force / W, J13 peak power / (ḋ_max,unc · W). "
+        "A diverged run has J = inf.",
+        "",
+        f"Exogenous disturbance ω0: {'on' if r0['disturbance'] else 'off'}. "
+        f"Divergences per controller: {', '.join(f'{c} {n}' for c, n in counts.items())}.",
+        "",
+        format_table(rows),
+        "",
+    ]
+    paths["markdown"].write_text("\n".join(md))
+    with paths["csv"].open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(ROW_FIELDS)
+        for r in rows:
+            w.writerow([_csv_value(r[k]) for k in ROW_FIELDS])
+    _plot(rows, paths["figure"])
+    return paths
+
+
+def _jsonable(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None  # JSON has no inf/NaN: the row's status says why
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, Path):
+        return str(v)
+    return v
+
+
+# ---------------------------------------------------------------------------------------------- CLI
+def _csv_list(text: str, what: str) -> list[str]:
+    items = [s.strip() for s in text.split(",") if s.strip()]
+    if not items:
+        raise ValueError(f"--{what}: empty list")
+    return items
+
+
+def _cmd_compare(args) -> int:
+    names = controller_names()
+    ctrls = names if args.controllers.strip().lower() == "all" else _csv_list(args.controllers, "controllers")
+    pert_items = _csv_list(args.perturbations, "perturbations")
+    perts = []
+    for item in pert_items:
+        perts += list(PERTURBATION_PRESETS.values()) if item.lower() == "all" else [parse_perturbation(item)]
+    perts = list(dict.fromkeys(perts))
+    try:
+        scales = [float(s) for s in _csv_list(args.scales, "scales")]
+    except ValueError as exc:
+        raise ValueError(f"--scales must be a comma list of numbers, got {args.scales!r}") from exc
+    start = time.perf_counter()
+    rows = run_suite(ctrls, _csv_list(args.records, "records"), scales, perts, duration=args.duration,
+                     workers=args.workers, progress=not args.no_progress, disturbance=not args.no_disturbance,
+                     timestep=args.timestep, control_period=args.control_period,
+                     force_limit=args.force_limit)  # fmt: skip
+    elapsed = time.perf_counter() - start
+    paths = write_outputs(rows, args.output)
+    print(format_table(rows))
+    counts = divergence_counts(rows)
+    print(f"\n{len(rows)} runs in {elapsed:.1f} s; divergences: {', '.join(f'{c} {n}' for c, n in counts.items())}")
+    for kind, p in paths.items():
+        print(f"wrote {p}  ({kind})")
+    if args.json:
+        payload = {"rows": rows, "summary": summarize(rows), "divergences": counts,
+                   "files": {k: str(v) for k, v in paths.items()}, "elapsed_s": elapsed}  # fmt: skip
+        p = Path(args.json)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps(_jsonable(payload), indent=2) + "\n")
+        print(f"wrote {p}  (json)")
+    errors = sum(r["status"] in ("error", "reference diverged") for r in rows)
+    return 1 if errors else 0
+
+
+def add_compare_parser(subparsers) -> None:
+    """Register the ``compare`` sub-command on an ``argparse`` sub-parsers object."""
+    names = controller_names()
+    p = subparsers.add_parser(
+        "compare",
+        help="score every controller on the same episodes with the ASCE benchmark criteria J1-J6, J11, J13",
+        description="Runs every (controller x record x scale x perturbation) episode and its uncontrolled "
+        "reference in parallel, then writes a Markdown and a CSV table and a PNG figure of the criteria. "
+        "Controllers always keep the nominal building; the plant is perturbed. Diverged runs get J = inf "
+        "and are counted per controller.",
+    )
+    p.add_argument("--controllers", default="all", metavar="LIST",
+                   help=f"comma list of {', '.join(names)} (default all)")
+    p.add_argument("--records", default=",".join(DEFAULT_RECORDS), metavar="LIST",
+                   help=f"comma list of record names or files (default {','.join(DEFAULT_RECORDS)})")
+    p.add_argument("--scales", default="1.0", metavar="LIST",
+                   help="comma list of record scale factors, e.g. 0.5,1.0,1.5")
+    presets = ", ".join(k.replace(" ", "").replace("%", "%%") for k in PERTURBATION_PRESETS)  # argparse escapes %
+    default = ",".join(x.label.replace(" ", "") for x in DEFAULT_PERTURBATIONS)
+    p.add_argument("--perturbations", default=default, metavar="LIST",
+                   help=f"comma list of presets ({presets}), 'all' for every preset, or any ±P%%MCK|KC|M "
+                   f"(default: {default.replace('%', '%%')})")
+    p.add_argument("--duration", type=float, default=None, help="use only the first DURATION s of each record")
+    p.add_argument("--workers", type=int, default=os.cpu_count(), help="worker processes (default: CPU count)")
+    p.add_argument("--no-disturbance", action="store_true", help="do not apply the exogenous disturbance ω0")
+    p.add_argument("--timestep", type=float, default=1e-3, help="physics step, s (default 0.001)")
+    p.add_argument("--control-period", type=float, default=None, help="control period, s (default: the physics step)")
+    p.add_argument("--force-limit", type=float, default=None, help="actuator saturation, N (default none)")
+    p.add_argument("-o", "--output", default=DEFAULT_OUTPUT, help=f"output folder (default {DEFAULT_OUTPUT})")
+    p.add_argument("--json", metavar="FILE", help="also write rows, summary and divergence counts as JSON")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_compare)

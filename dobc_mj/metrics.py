@@ -1,0 +1,379 @@
+"""Response metrics of one run and the ASCE structural-control benchmark criteria (numpy only).
+
+:func:`response_metrics` reduces a run (a :class:`~dobc_mj.simulation.SimResult` or any object with the same
+arrays) to per-storey peaks and RMS values. :func:`benchmark_criteria` turns a controlled run and the
+uncontrolled run of the *same episode* (same plant, record, scale, duration and exogenous disturbance) into
+the dimensionless criteria of the ASCE benchmark problems (Spencer, Dyke & Deoskar 1998; Ohtori, Christenson,
+Spencer & Dyke 2004):
+
+====  ========================================================  =====================================
+J1    peak inter-storey drift ratio                             max_{t,i} |δ_i(t)|/h_i  /  same, unc.
+J2    peak absolute floor acceleration                          max_{t,i} |ẍ_ai(t)|     /  same, unc.
+J3    peak base shear (inertial, Σ m_i ẍ_ai)                    max_t |F_b(t)|          /  same, unc.
+J4    normed drift ratio                                        max_i ‖δ_i‖/h_i         /  same, unc.
+J5    normed absolute acceleration                              max_i ‖ẍ_ai‖            /  same, unc.
+J6    normed base shear                                         ‖F_b‖                   /  same, unc.
+J11   peak control force                                        max_{t,l} |f_l(t)| / W
+J13   peak control power                                        max_t Σ_l |f_l(t) ḋ_l(t)| / (ḋ^max W)
+====  ========================================================  =====================================
+
+‖y‖ = sqrt(1/t_f ∫₀^{t_f} y² dt) (trapezoidal rule on the samples), W = Σ m_i g the building weight, ḋ^max the
+peak storey velocity relative to the ground of the uncontrolled run. The actuators of this testbed push each
+storey against the ground, so the power of actuator l is f_l ḋ_l with ḋ_l the storey velocity *relative to the
+ground* (the benchmarks' actuators sit between floors and use the inter-storey velocity). The formulas and
+conventions are written out in ``docs/criteria.md``.
+
+A run that diverged has an unbounded response: its criteria are ``inf`` (and ``diverged`` is set), never NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from .ground_motion import G
+
+__all__ = [
+    "G",
+    "CRITERIA",
+    "ResponseMetrics",
+    "BenchmarkCriteria",
+    "rms",
+    "response_metrics",
+    "benchmark_criteria",
+    "reduction_percent",
+    "response_reductions",
+]
+
+#: Names of the criteria computed by :func:`benchmark_criteria`, in table order.
+CRITERIA = ("J1", "J2", "J3", "J4", "J5", "J6", "J11", "J13")
+#: Relative tolerance on the episode duration when checking that a reference belongs to the same episode.
+_SAME_EPISODE_RTOL = 1e-9
+
+
+def rms(y: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Normed (RMS) value sqrt(1/t_f ∫ y² dt) over the record, trapezoidal rule.
+
+    Parameters
+    ----------
+    y : (N,) or (N, m) ndarray
+        Samples at ``t``.
+    t : (N,) ndarray, s
+        Increasing sample times; t_f = t[-1] − t[0].
+
+    Returns
+    -------
+    float or (m,) ndarray
+        Same unit as ``y``. With a single sample (t_f = 0) the RMS is |y[0]|; with none it is NaN.
+    """
+    y = np.asarray(y, dtype=float)
+    t = np.asarray(t, dtype=float)
+    if y.shape[:1] != t.shape:
+        raise ValueError(f"rms: y has {y.shape[0] if y.ndim else 0} samples but t has {t.size}")
+    if t.size == 0:
+        return np.full(y.shape[1:], np.nan) if y.ndim > 1 else np.nan
+    if t.size == 1:
+        return np.abs(y[0])
+    tf = t[-1] - t[0]
+    if not tf > 0:
+        raise ValueError(f"rms: t must increase, got t[0] = {t[0]} s and t[-1] = {t[-1]} s")
+    return np.sqrt(np.trapezoid(y * y, t, axis=0) / tf)
+
+
+def _peak(y: np.ndarray) -> np.ndarray:
+    """max_t |y| per column (NaN for an empty run)."""
+    if y.shape[0] == 0:
+        return np.full(y.shape[1:], np.nan) if y.ndim > 1 else np.nan
+    return np.max(np.abs(y), axis=0)
+
+
+def _frozen(a) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class ResponseMetrics:
+    """Peaks and normed (RMS) values of one run, per storey where it applies.
+
+    Every ``(n,)`` array is indexed by storey (0 = first storey). "Peak" is max_t |·| over the samples, "RMS"
+    is sqrt(1/t_f ∫ (·)² dt) (:func:`rms`).
+
+    Attributes
+    ----------
+    n : int
+        Number of storeys.
+    samples : int
+        Number of samples N the run produced (fewer than planned when it diverged).
+    duration : float, s
+        t_f = t[N−1] − t[0].
+    peak_d, rms_d : (n,) ndarray, m
+        Storey displacement relative to the ground.
+    peak_d_dot : (n,) ndarray, m/s
+        Storey velocity relative to the ground.
+    peak_drift, rms_drift : (n,) ndarray, m
+        Inter-storey drift δ_i = d_i − d_{i−1}.
+    peak_drift_ratio, rms_drift_ratio : (n,) ndarray, dimensionless
+        δ_i / h_i.
+    peak_acc_abs, rms_acc_abs : (n,) ndarray, m/s²
+        Absolute storey acceleration ẍ_ai.
+    peak_base_shear : float, N
+        Force in the structural springs and dampers attached to the ground (``SimResult.base_shear``).
+    peak_inertial_base_shear, rms_inertial_base_shear : float, N
+        F_b = Σ m_i ẍ_ai, the benchmark's base shear (it includes the actuators' reactions on the ground).
+    peak_U : (n,) ndarray, N
+        Peak control force per storey.
+    peak_U_ratio : (n,) ndarray, dimensionless
+        ``peak_U`` over the storey weight m_i g.
+    peak_power : float, W
+        max_t Σ_l |f_l(t) ḋ_l(t)|, actuator l between storey l and the ground.
+    masses : (n,) ndarray, kg
+    heights : (n,) ndarray, m
+    weight : float, N
+        W = g Σ m_i.
+    divergence : Divergence or None
+        Copied from the run.
+    """
+
+    n: int
+    samples: int
+    duration: float
+    peak_d: np.ndarray
+    rms_d: np.ndarray
+    peak_d_dot: np.ndarray
+    peak_drift: np.ndarray
+    rms_drift: np.ndarray
+    peak_drift_ratio: np.ndarray
+    rms_drift_ratio: np.ndarray
+    peak_acc_abs: np.ndarray
+    rms_acc_abs: np.ndarray
+    peak_base_shear: float
+    peak_inertial_base_shear: float
+    rms_inertial_base_shear: float
+    peak_U: np.ndarray
+    peak_U_ratio: np.ndarray
+    peak_power: float
+    masses: np.ndarray
+    heights: np.ndarray
+    weight: float
+    divergence: object = None
+
+    @property
+    def diverged(self) -> bool:
+        return self.divergence is not None
+
+    def as_dict(self) -> dict:
+        """Plain dict (arrays as lists, divergence as a string or None), e.g. for JSON."""
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                v = v.tolist()
+            elif f.name == "divergence" and v is not None:
+                v = str(v)
+            out[f.name] = v
+        return out
+
+
+def _array(run, name: str, shape: tuple) -> np.ndarray:
+    a = np.asarray(getattr(run, name), dtype=float)
+    if a.shape != shape:
+        raise ValueError(f"run.{name} must have shape {shape}, got {a.shape}")
+    return a
+
+
+def response_metrics(run) -> ResponseMetrics:
+    """Peak and RMS response of one run.
+
+    Parameters
+    ----------
+    run : SimResult or similar
+        Needs ``t`` (N,) s; ``d``, ``d_dot`` (N, n) m, m/s; ``acc_abs`` (N, n) m/s²; ``drift`` (N, n) m;
+        ``base_shear`` (N,) N; ``U`` (N, n) N; ``masses`` (n,) kg; ``heights`` (n,) m; optionally
+        ``divergence``.
+
+    Returns
+    -------
+    ResponseMetrics
+    """
+    t = np.asarray(run.t, dtype=float)
+    if t.ndim != 1:
+        raise ValueError(f"run.t must be 1-D, got shape {t.shape}")
+    if run.masses is None or run.heights is None:
+        raise ValueError("run.masses and run.heights are needed (storey weights and drift ratios)")
+    m = np.asarray(run.masses, dtype=float)
+    h = np.asarray(run.heights, dtype=float)
+    if m.ndim != 1 or h.shape != m.shape:
+        raise ValueError(f"run.masses and run.heights must both be (n,), got {m.shape} and {h.shape}")
+    if np.any(~np.isfinite(m)) or np.any(m <= 0) or np.any(~np.isfinite(h)) or np.any(h <= 0):
+        raise ValueError("run.masses and run.heights must be positive and finite")
+    N, n = t.size, m.size
+    d, d_dot, acc, drift, U = (_array(run, k, (N, n)) for k in ("d", "d_dot", "acc_abs", "drift", "U"))
+    base_shear = _array(run, "base_shear", (N,))
+    drift_ratio = drift / h
+    F_b = acc @ m
+    storey_weight = m * G
+    peak_U = _peak(U)
+    power = np.sum(np.abs(U * d_dot), axis=1)
+    return ResponseMetrics(
+        n=n,
+        samples=N,
+        duration=float(t[-1] - t[0]) if N else 0.0,
+        peak_d=_frozen(_peak(d)),
+        rms_d=_frozen(rms(d, t)),
+        peak_d_dot=_frozen(_peak(d_dot)),
+        peak_drift=_frozen(_peak(drift)),
+        rms_drift=_frozen(rms(drift, t)),
+        peak_drift_ratio=_frozen(_peak(drift_ratio)),
+        rms_drift_ratio=_frozen(rms(drift_ratio, t)),
+        peak_acc_abs=_frozen(_peak(acc)),
+        rms_acc_abs=_frozen(rms(acc, t)),
+        peak_base_shear=float(_peak(base_shear)),
+        peak_inertial_base_shear=float(_peak(F_b)),
+        rms_inertial_base_shear=float(rms(F_b, t)),
+        peak_U=_frozen(peak_U),
+        peak_U_ratio=_frozen(peak_U / storey_weight),
+        peak_power=float(_peak(power)),
+        masses=_frozen(m),
+        heights=_frozen(h),
+        weight=float(np.sum(storey_weight)),
+        divergence=getattr(run, "divergence", None),
+    )
+
+
+@dataclass(frozen=True)
+class BenchmarkCriteria:
+    """The ASCE benchmark criteria of one controlled run, normalised by the same episode uncontrolled.
+
+    J1–J6 are 1 for the uncontrolled run itself and below 1 when the controller reduces the response; J11 and
+    J13 are 0 without control. All are ``inf`` when the controlled run diverged.
+
+    Attributes
+    ----------
+    J1 : float
+        Peak inter-storey drift ratio.
+    J2 : float
+        Peak absolute floor acceleration.
+    J3 : float
+        Peak inertial base shear Σ m_i ẍ_ai.
+    J4, J5, J6 : float
+        Normed (RMS) versions of J1, J2, J3.
+    J11 : float
+        Peak control force over the building weight W.
+    J13 : float
+        Peak control power over ḋ^max_unc · W.
+    diverged : bool
+    """
+
+    J1: float
+    J2: float
+    J3: float
+    J4: float
+    J5: float
+    J6: float
+    J11: float
+    J13: float
+    diverged: bool = False
+
+    def as_dict(self) -> dict[str, float]:
+        """``{"J1": …, …, "J13": …}`` (without the flag)."""
+        return {k: getattr(self, k) for k in CRITERIA}
+
+
+def _metrics(x) -> ResponseMetrics:
+    return x if isinstance(x, ResponseMetrics) else response_metrics(x)
+
+
+def benchmark_criteria(run, reference) -> BenchmarkCriteria:
+    """J1–J6, J11, J13 of ``run`` normalised by ``reference``, the uncontrolled run of the same episode.
+
+    Parameters
+    ----------
+    run, reference : SimResult, ResponseMetrics or similar (see :func:`response_metrics`)
+        The reference must not have diverged and must describe the same plant (masses, heights) over the
+        same duration (unless ``run`` diverged, which ends it early).
+
+    Returns
+    -------
+    BenchmarkCriteria
+        Every criterion is ``inf`` when ``run`` diverged.
+    """
+    c, u = _metrics(run), _metrics(reference)
+    if u.diverged:
+        raise ValueError(f"the uncontrolled reference diverged ({u.divergence}): the criteria are undefined")
+    same_plant = np.allclose(c.masses, u.masses, rtol=1e-12) and np.allclose(c.heights, u.heights, rtol=1e-12)
+    if c.n != u.n or not same_plant:
+        raise ValueError("run and reference describe different plants (storey masses or heights differ): "
+                         "the reference must be the uncontrolled run of the same episode")
+    if c.diverged:
+        inf = float("inf")
+        return BenchmarkCriteria(inf, inf, inf, inf, inf, inf, inf, inf, diverged=True)
+    if abs(c.duration - u.duration) > _SAME_EPISODE_RTOL * max(u.duration, 1.0):
+        raise ValueError(f"run lasts {c.duration:.6g} s but the reference {u.duration:.6g} s: "
+                         "the reference must be the uncontrolled run of the same episode")
+    ref = {
+        "peak inter-storey drift ratio": float(np.max(u.peak_drift_ratio)),
+        "peak absolute acceleration": float(np.max(u.peak_acc_abs)),
+        "peak inertial base shear": u.peak_inertial_base_shear,
+        "RMS inter-storey drift ratio": float(np.max(u.rms_drift_ratio)),
+        "RMS absolute acceleration": float(np.max(u.rms_acc_abs)),
+        "RMS inertial base shear": u.rms_inertial_base_shear,
+        "peak storey velocity": float(np.max(u.peak_d_dot)),
+    }
+    for what, value in ref.items():
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"the uncontrolled reference has {what} = {value!r}: cannot normalise by it")
+    v_max = ref["peak storey velocity"]
+    return BenchmarkCriteria(
+        J1=float(np.max(c.peak_drift_ratio)) / ref["peak inter-storey drift ratio"],
+        J2=float(np.max(c.peak_acc_abs)) / ref["peak absolute acceleration"],
+        J3=c.peak_inertial_base_shear / ref["peak inertial base shear"],
+        J4=float(np.max(c.rms_drift_ratio)) / ref["RMS inter-storey drift ratio"],
+        J5=float(np.max(c.rms_acc_abs)) / ref["RMS absolute acceleration"],
+        J6=c.rms_inertial_base_shear / ref["RMS inertial base shear"],
+        J11=float(np.max(c.peak_U)) / c.weight,
+        J13=c.peak_power / (v_max * c.weight),
+    )
+
+
+def reduction_percent(value, reference):
+    """Reduction of ``value`` relative to ``reference``, in percent: 100 (1 − value/reference).
+
+    Positive when the controlled response is smaller. Arrays are compared elementwise; a zero reference
+    raises ``ValueError``.
+    """
+    value = np.asarray(value, dtype=float)
+    reference = np.asarray(reference, dtype=float)
+    if np.any(reference == 0) or np.any(~np.isfinite(reference)):
+        raise ValueError(f"reduction_percent: the reference must be finite and non-zero, got {reference!r}")
+    out = 100.0 * (1.0 - value / reference)
+    return float(out) if out.ndim == 0 else out
+
+
+#: Response quantities compared by :func:`response_reductions`.
+_REDUCED = (
+    "peak_d", "rms_d", "peak_drift", "rms_drift", "peak_drift_ratio", "rms_drift_ratio", "peak_acc_abs",
+    "rms_acc_abs", "peak_base_shear", "peak_inertial_base_shear", "rms_inertial_base_shear",
+)  # fmt: skip
+
+
+def response_reductions(run, reference) -> dict:
+    """Percent reduction of every peak and RMS response quantity of ``run`` against ``reference``.
+
+    Parameters
+    ----------
+    run, reference : SimResult, ResponseMetrics or similar
+        Usually the controlled and the uncontrolled run of the same episode.
+
+    Returns
+    -------
+    dict
+        ``{"peak_d": (n,) ndarray, …, "peak_inertial_base_shear": float, …}`` in percent
+        (:func:`reduction_percent`); control quantities (zero without control) are not included.
+    """
+    c, u = _metrics(run), _metrics(reference)
+    if c.n != u.n:
+        raise ValueError(f"run has {c.n} storeys but the reference {u.n}")
+    return {k: reduction_percent(getattr(c, k), getattr(u, k)) for k in _REDUCED}
