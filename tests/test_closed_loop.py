@@ -1,0 +1,55 @@
+"""DOBC+TSMC in closed loop: MuJoCo against the exact linear reference, and the env against the direct run."""
+
+import numpy as np
+import pytest
+
+from dobc_mj.controllers import CONTROLLER_NAMES, make_controller
+from dobc_mj.disturbance import paper_exosystem
+from dobc_mj.reference import simulate_reference
+from dobc_mj.simulation import ShearFrameSim
+from dobc_mj.validate import relative_rms_error
+
+
+def test_dobc_tsmc_mujoco_equals_exact_reference(paper, elcentro):
+    """Same controller, same ZOH, same ω0 and record: MuJoCo (RK4) vs the matrix-exponential ODE solution."""
+    exo = paper_exosystem()
+    sim = ShearFrameSim(paper)
+    t, a = sim.ground_on_grid(elcentro)
+    res = sim.run(a, controller=make_controller("dobc-tsmc", paper), exosystem=exo)
+    ref = simulate_reference(paper, -a, sim.h, controller=make_controller("dobc-tsmc", paper), exosystem=exo)
+    assert not res.diverged
+    err = relative_rms_error(res.d, ref.d)
+    assert np.all(err <= 1e-3), err
+    assert np.max(np.abs(res.U - ref.U)) <= 1e-3 * np.max(np.abs(ref.U))
+    # The controller does what the paper says on the nominal plant: storey 4 is strongly attenuated.
+    unc = sim.run(a, exosystem=exo)
+    assert np.max(np.abs(res.d[:, 3])) < 0.2 * np.max(np.abs(unc.d[:, 3]))
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_every_controller_is_stable_on_the_nominal_plant(paper, elcentro, name):
+    sim = ShearFrameSim(paper)
+    motion = elcentro.truncated(6.0)
+    unc = sim.run_record(motion, exosystem=paper_exosystem())
+    res = sim.run_record(motion, controller=make_controller(name, paper), exosystem=paper_exosystem())
+    assert not res.diverged
+    ratio = np.max(np.abs(res.d[:, 3])) / np.max(np.abs(unc.d[:, 3]))
+    if name == "uncontrolled":
+        assert ratio == pytest.approx(1.0, abs=1e-12)
+    else:
+        assert ratio < 0.6, ratio
+
+
+def test_unknown_controller_is_a_clear_error(paper):
+    with pytest.raises(ValueError, match="unknown controller 'pid'; choose one of uncontrolled, lqr"):
+        make_controller("pid", paper)
+    with pytest.raises(ValueError, match="unknown observer"):
+        make_controller("dobc-tsmc", paper, observer="kalman")
+
+
+def test_lmi_observer_variant_runs(paper, elcentro):
+    sim = ShearFrameSim(paper)
+    res = sim.run_record(elcentro.truncated(3.0), controller=make_controller("dobc-tsmc", paper, observer="lmi"),
+                         exosystem=paper_exosystem())
+    e = res.omega0 - res.diagnostics["omega0_hat"]
+    assert np.max(np.abs(e[res.t >= 1.0])) < 0.05 * np.max(np.abs(res.omega0))

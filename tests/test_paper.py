@@ -1,0 +1,76 @@
+"""`dobc-mj paper` end to end on a shortened record: every file exists and says what the JSON says."""
+
+import json
+
+import numpy as np
+import pytest
+
+from dobc_mj.cli import main
+from dobc_mj.controllers import make_controller
+from dobc_mj.disturbance import paper_exosystem
+from dobc_mj.ground_motion import load_record
+from dobc_mj.simulation import ShearFrameSim
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    code = main(["paper", "--duration", "3", "-o", str(out / "out"), "--recordings", str(out / "rec")])
+    assert code == 0
+    return out / "out", out / "rec", json.loads((out / "out" / "summary.json").read_text())
+
+
+def test_every_output_file_exists(paper_run):
+    out, rec, summary = paper_run
+    for name in summary["figures"].values():
+        png = out / name
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    assert {"fig1_displacement_nominal", "fig2_displacement_minus25pct", "fig3_displacement_plus50pct",
+            "fig4a_observer_error", "fig4b_sliding_variable", "fig5_trajectory", "fig6_control_forces"} <= set(summary["figures"])
+    assert (out / "report.md").stat().st_size > 2000
+    assert len(summary["recordings"]) == 7
+    for r in summary["recordings"]:
+        assert r.endswith(".rrd") and (rec / r.split("/")[-1]).stat().st_size > 1000
+    assert len(summary["cases"]) == 7
+    assert summary["versions"]["mujoco"].startswith("4.0")
+    assert summary["config"]["duration"] == 3.0 and summary["record"]["name"] == "elcentro"
+
+
+def test_report_says_what_the_json_says(paper_run):
+    out, _, summary = paper_run
+    report = (out / "report.md").read_text()
+    for c in summary["claims"]:
+        assert f"| {c['claim']} | {c['criterion']} | {c['measured']} | **{c['verdict']}** |" in report
+        assert c["verdict"] in ("holds", "partly holds", "holds only vacuously", "does not hold")
+    nom = summary["cases"]["nominal"]
+    for i in range(4):
+        cell = f"{100 * nom['uncontrolled']['peak_d'][i]:.2f} → {100 * nom['controlled']['peak_d'][i]:.2f}"
+        assert cell in report
+    for name in summary["figures"].values():
+        assert f"({name})" in report
+
+
+def test_json_numbers_are_the_simulation(paper_run, paper):
+    """Re-run the nominal case directly: the JSON's peaks are those of the simulation."""
+    _, _, summary = paper_run
+    motion = load_record("elcentro").truncated(3.0)
+    sim = ShearFrameSim(paper)
+    unc = sim.run_record(motion, exosystem=paper_exosystem())
+    ctl = sim.run_record(motion, controller=make_controller("dobc-tsmc", paper), exosystem=paper_exosystem())
+    nom = summary["cases"]["nominal"]
+    np.testing.assert_allclose(nom["uncontrolled"]["peak_d"], np.max(np.abs(unc.d), axis=0), rtol=1e-12)
+    np.testing.assert_allclose(nom["controlled"]["peak_d"], np.max(np.abs(ctl.d), axis=0), rtol=1e-12)
+    red = 100 * (1 - np.max(np.abs(ctl.d), axis=0) / np.max(np.abs(unc.d), axis=0))
+    np.testing.assert_allclose(nom["reduction_percent"]["peak_d"], red, rtol=1e-9)
+    np.testing.assert_allclose(nom["controlled"]["peak_U"], np.max(np.abs(ctl.U), axis=0), rtol=1e-12)
+
+
+def test_softened_plant_divergence_is_reported_not_crashed(paper_run):
+    """−25 % on K and C leaves −0.25 K uncancelled by U0: the run diverges, and the report says when and where."""
+    out, _, summary = paper_run
+    case = summary["cases"]["KC-25pct"]
+    assert case["divergence"] is not None
+    assert 0 < case["divergence"]["time"] <= 3.0 and 1 <= case["divergence"]["storey"] <= 4
+    assert "Diverging cases" in (out / "report.md").read_text()
+    robust = [c for c in summary["claims"] if c["claim"].startswith("Robust to -25%")][0]
+    assert robust["verdict"] != "holds"
