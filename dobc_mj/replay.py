@@ -564,8 +564,8 @@ def add_replay_parser(subparsers) -> argparse.ArgumentParser:
         f"building (displacements ×{EXAGGERATION:g}), the storey responses, control forces, ω0 and its "
         "estimate, and the sliding variables, laid out ready to read. Open it with `rerun PATH`.",
     )
-    p.add_argument("--controller", default="uncontrolled", metavar="NAME",
-                   help=f"controller: {', '.join(names)} (default uncontrolled)")
+    p.add_argument("--controller", default="dobc-tsmc", metavar="NAME",
+                   help=f"controller: {', '.join(names)} (default dobc-tsmc)")
     p.add_argument("--record", default="elcentro", metavar="NAME|PATH",
                    help="shipped record name or file (default elcentro)")
     p.add_argument("--duration", type=float, default=None, metavar="S",

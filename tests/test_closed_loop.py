@@ -53,3 +53,30 @@ def test_lmi_observer_variant_runs(paper, elcentro):
                          exosystem=paper_exosystem())
     e = res.omega0 - res.diagnostics["omega0_hat"]
     assert np.max(np.abs(e[res.t >= 1.0])) < 0.05 * np.max(np.abs(res.omega0))
+
+
+def test_dobc_tsmc_through_the_env_reproduces_the_paper_job(paper, elcentro):
+    """The env, driven by the same controller, gives the numbers `dobc-mj paper` reports for the same case."""
+    import gymnasium
+
+    import envs  # noqa: F401
+    from envs.shear_frame_v0 import run_episode
+    from dobc_mj.paper import PaperConfig, _metrics_row, PaperCase
+
+    motion = elcentro.truncated(4.0)
+    for factor, which in ((0.0, "MCK"), (0.5, "KC")):
+        plant = paper if factor == 0 else paper.perturbed(factor, which)
+        sim = ShearFrameSim(plant)
+        direct = sim.run_record(motion, controller=make_controller("dobc-tsmc", paper), exosystem=paper_exosystem())
+        unc = sim.run_record(motion, exosystem=paper_exosystem())
+        row = _metrics_row(PaperCase("x", "x", factor, which, plant, unc, direct))
+        # A force limit far above what the controller asks (22 MN): the env must not saturate it.
+        env = gymnasium.make("dobc_mj/ShearFrame-v0", record="elcentro", duration=4.0, control_period=1e-3,
+                             disturbance=True, force_limit=1e9, perturbation=factor, perturbation_which=which)
+        ep = run_episode(env, make_controller("dobc-tsmc", paper), seed=0)
+        env.close()
+        assert ep["d"].shape == direct.d.shape
+        np.testing.assert_allclose(ep["d"], direct.d, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(np.max(np.abs(ep["d"]), axis=0), row["controlled"]["peak_d"], rtol=1e-6)
+        np.testing.assert_allclose(np.max(np.abs(ep["U"]), axis=0), row["controlled"]["peak_U"], rtol=1e-6)
+    assert PaperConfig().control_period == 1e-3

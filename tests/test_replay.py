@@ -292,7 +292,7 @@ def test_cli_default_output_is_relative_to_cwd(tmp_path, monkeypatch, capsys):
     replay.add_replay_parser(parser.add_subparsers())
     args = parser.parse_args(["replay", "--duration", "0.5", "--series-rate", "50"])
     assert args.func(args) == 0
-    assert (tmp_path / "recordings" / "uncontrolled_elcentro.rrd").is_file()
+    assert (tmp_path / "recordings" / "dobc-tsmc_elcentro.rrd").is_file()  # the paper's controller by default
 
 
 def test_cli_with_a_project_controller(tmp_path, capsys):
