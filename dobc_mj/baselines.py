@@ -26,6 +26,7 @@ import scipy.linalg
 from .control import Controller
 from .disturbance import PAPER_V, PAPER_W
 from .structure import Structure
+from .systems import hinf_norm
 
 __all__ = [
     "DEFAULT_LQR_R",
@@ -205,61 +206,6 @@ def design_lqr(structure: Structure, Q=None, R=None) -> LQRDesign:
 # ----------------------------------------------------------------------------------------------------------
 # H∞ state feedback
 # ----------------------------------------------------------------------------------------------------------
-
-
-def hinf_norm(A, B, C, tol: float = 1e-8) -> tuple[float, float]:
-    """H∞ norm of the stable strictly proper system C (sI − A)⁻¹ B, with the frequency of the peak.
-
-    Boyd–Balakrishnan / Bruinsma–Steinbuch iteration: γ is a singular value of G(jω) iff the Hamiltonian
-    [[A, BBᵀ/γ²], [−CᵀC, −Aᵀ]] has the eigenvalue jω. Independent of any LMI solver.
-
-    Parameters
-    ----------
-    A : (N, N) array_like, Hurwitz
-    B : (N, m) array_like
-    C : (p, N) array_like
-    tol : float
-        Relative accuracy of the returned norm.
-
-    Returns
-    -------
-    norm : float
-        ‖G‖∞ (output units per input unit).
-    omega_peak : float, rad/s
-    """
-    A = np.asarray(A, float)
-    B = np.asarray(B, float)
-    C = np.asarray(C, float)
-    N = A.shape[0]
-    eig_A = np.linalg.eigvals(A)
-    if np.max(eig_A.real) >= 0:
-        raise ValueError(f"hinf_norm needs a Hurwitz A; its largest real part is {np.max(eig_A.real):g} 1/s")
-    eye = np.eye(N)
-
-    def sigma(w):
-        return np.linalg.norm(C @ np.linalg.solve(1j * w * eye - A, B), 2)
-
-    candidates = np.concatenate([[0.0], np.abs(eig_A)])
-    values = [sigma(w) for w in candidates]
-    k = int(np.argmax(values))
-    lower, w_peak = values[k], float(candidates[k])
-    BBt, CtC = B @ B.T, C.T @ C
-    for _ in range(100):
-        g = (1 + 2 * tol) * lower
-        H = np.block([[A, BBt / g**2], [-CtC, -A.T]])
-        lam = np.linalg.eigvals(H)
-        scale = max(1.0, np.max(np.abs(lam)))
-        w = np.sort(lam.imag[np.abs(lam.real) < 1e-9 * scale])
-        if w.size == 0:  # γ is an upper bound: done
-            return float(lower), w_peak
-        # σ(G(jω)) > γ between consecutive crossings; test their midpoints (|·|: the spectrum is symmetric).
-        mids = np.abs((w[:-1] + w[1:]) / 2) if w.size >= 2 else np.abs(w)
-        vals = [sigma(m) for m in mids]
-        k = int(np.argmax(vals))
-        if vals[k] <= lower:
-            return float(lower), w_peak
-        lower, w_peak = vals[k], float(mids[k])
-    return float(lower), w_peak
 
 
 def hinf_performance_output(

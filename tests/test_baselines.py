@@ -204,8 +204,8 @@ def test_hinf_norm_of_a_known_oscillator():
     norm, w_peak = hinf_norm(A, np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]))
     assert norm == pytest.approx(1 / (2 * zeta * np.sqrt(1 - zeta**2) * wn**2), rel=1e-7)
     assert w_peak == pytest.approx(wn * np.sqrt(1 - 2 * zeta**2), rel=1e-4)
-    with pytest.raises(ValueError, match="Hurwitz"):
-        hinf_norm(-A, np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]))
+    # Not Hurwitz: the H-inf norm is infinite (the shared dobc_mj.systems.hinf_norm says so, never a finite guess).
+    assert hinf_norm(-A, np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]))[0] == np.inf
 
 
 def test_hinf_certificate_holds_a_posteriori(building, hinf):
