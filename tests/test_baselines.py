@@ -12,6 +12,7 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
+from dobc_mj.ground_motion import record_path
 from dobc_mj.baselines import (
     DEFAULT_LQR_R,
     DOBCLQRController,
@@ -26,7 +27,7 @@ from dobc_mj.baselines import (
 from dobc_mj.control import Uncontrolled
 from dobc_mj.disturbance import PAPER_V, PAPER_W
 
-ELCENTRO = "/work/shared/data/ground_motions/elcentro_1940_ns.txt"
+ELCENTRO = str(record_path("elcentro"))  # the shipped copy, header kept
 DT = 1e-3  # control period and integration step, s
 # The paper's printed observer gain L (Section 4) with the missing leading zero of row 2 restored.
 PAPER_L = np.zeros((4, 8))

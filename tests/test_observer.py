@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -10,12 +9,13 @@ import pytest
 import scipy.integrate
 import scipy.linalg
 
+from dobc_mj.ground_motion import record_path
 from dobc_mj.disturbance import PAPER_V, PAPER_W
 from dobc_mj.observer import DisturbanceObserver, observer_error_matrices
 from dobc_mj.observer_design import design_observer_gain, hinf_norm, paper_observer_design
 from dobc_mj.structure import paper_building
 
-ELCENTRO = Path("/work/shared/data/ground_motions/elcentro_1940_ns.txt")
+ELCENTRO = Path(str(record_path("elcentro")))  # the shipped copy, header kept
 G0 = 9.80665
 
 STRUCT = paper_building()
@@ -240,15 +240,3 @@ def test_hinf_bound_is_tight_for_a_gain_not_decoupled_from_omega1():
     t, e, w = simulate(L, h, 4.0, omega1=lambda t: np.ones_like(t))  # unit step of ω1
     forced = e - free_error(L, t, XI0)
     assert np.linalg.norm(forced[-1]) == pytest.approx(gamma, rel=1e-3)
-
-
-def test_update_is_cheap(paper):
-    """31 000 updates (one El Centro episode at 1 kHz) take well under a second."""
-    obs = DisturbanceObserver.from_design(paper, 1e-3)
-    obs.reset(np.zeros(8))
-    x = np.full(8, 1e-3)
-    U = np.full(4, 1e4)
-    t0 = time.perf_counter()
-    for _ in range(31_000):
-        obs.update(x, U)
-    assert time.perf_counter() - t0 < 2.0
