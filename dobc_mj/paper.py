@@ -518,25 +518,25 @@ def _report(summary: dict, figures: dict[str, str]) -> str:
         "",
         "Peaks over the record; reductions against the uncontrolled run of the same plant; U as a fraction of the storey weight m_i g.",
         "",
-        "| run | storey | peak d (cm) | reduction | RMS d (cm) | reduction | peak drift (cm) | peak abs. acc. (m/s²) | peak U (MN) | U / m_i g |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| run | storey | peak d (cm) | reduction | RMS d (cm) | reduction | peak drift (cm) | reduction | RMS drift (cm) | reduction | peak abs. acc. (m/s²) | peak U (MN) | U / m_i g |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for key, c in summary["cases"].items():
         mu, mc = c["uncontrolled"], c["controlled"]
         red = c.get("reduction_percent")
         for i in range(len(mu["peak_d"])):
-            lab = c["label"] if i == 0 else ""
-            r_pk = "—" if red is None else f"{red['peak_d'][i]:.1f} %"
-            r_rms = "—" if red is None else f"{red['rms_d'][i]:.1f} %"
+            lab = (c["label"] + (" (diverged: values up to the stop)" if c["divergence"] else "")) if i == 0 else ""
+            r = {k: "—" if red is None else f"{red[k][i]:.1f} %" for k in ("peak_d", "rms_d", "peak_drift", "rms_drift")}
             lines.append(
                 f"| {lab} | {i + 1} | {100 * mu['peak_d'][i]:.2f} → {100 * mc['peak_d'][i]:.2f} | "
-                f"{r_pk} | {100 * mu['rms_d'][i]:.2f} → {100 * mc['rms_d'][i]:.2f} | "
-                f"{r_rms} | {100 * mu['peak_drift'][i]:.2f} → {100 * mc['peak_drift'][i]:.2f} | "
+                f"{r['peak_d']} | {100 * mu['rms_d'][i]:.2f} → {100 * mc['rms_d'][i]:.2f} | "
+                f"{r['rms_d']} | {100 * mu['peak_drift'][i]:.2f} → {100 * mc['peak_drift'][i]:.2f} | "
+                f"{r['peak_drift']} | {100 * mu['rms_drift'][i]:.2f} → {100 * mc['rms_drift'][i]:.2f} | {r['rms_drift']} | "
                 f"{mu['peak_acc_abs'][i]:.2f} → {mc['peak_acc_abs'][i]:.3g} | {mc['peak_U'][i] / 1e6:.3g} | {mc['peak_U_ratio'][i]:.2f} |"
             )
         lines.append(
             f"| | base | base shear {mu['peak_base_shear'] / 1e6:.2f} → {mc['peak_base_shear'] / 1e6:.3g} MN (structural), "
-            f"{mu['peak_inertial_base_shear'] / 1e6:.2f} → {mc['peak_inertial_base_shear'] / 1e6:.3g} MN (Σ m ẍa) | | | | | | | |"
+            f"{mu['peak_inertial_base_shear'] / 1e6:.2f} → {mc['peak_inertial_base_shear'] / 1e6:.3g} MN (Σ m ẍa) | | | | | | | | | | |"
         )
     lines += ["", "## Figures", ""]
     for name, file in figures.items():
