@@ -437,7 +437,7 @@ def _figures(folder: Path, cases: list[PaperCase], th2: dict, config: PaperConfi
     ax.axhline(th2["Delta"], color="k", ls=":", lw=1, label=f"Δ = {th2['Delta']:.3g}")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("s (m)")
-    ax.set_title("(b) sliding variables s = d + β sig(ḋ)^γ (12)", fontsize=9)
+    ax.set_title(r"(b) sliding variables $s = d + \beta\,\mathrm{sig}(\dot d)^\gamma$ (12)", fontsize=9)
     ax.legend(fontsize=8, ncol=6)
     ax.grid(alpha=0.3)
     save(fig, "fig4b_sliding_variable.png")
@@ -448,11 +448,19 @@ def _figures(folder: Path, cases: list[PaperCase], th2: dict, config: PaperConfi
         ax.plot(res.d[:, i] * 100, res.d_dot[:, i], color="C3", lw=0.7, label="DOBC+TSMC")
         dm, vm = th2["region_d_m"][i] * 100, th2["region_d_dot_mps"][i]
         ax.add_patch(matplotlib.patches.Rectangle((-dm, -vm), 2 * dm, 2 * vm, fill=False, ls=":", lw=1, label="region (15)"))
+        xl = 1.2 * np.max(np.abs(nom.uncontrolled.d[:, i])) * 100
+        yl = 1.2 * np.max(np.abs(nom.uncontrolled.d_dot[:, i]))
+        if dm > xl or vm > yl:  # keep the trajectories readable; say where the region is
+            ax.set_xlim(-xl, xl)
+            ax.set_ylim(-yl, yl)
+            ax.text(0.02, 0.02, f"region (15): |d| ≤ {dm:.0f} cm, |v| ≤ {vm:.2f} m/s\n(beyond the axes: it contains the whole trajectory)"
+                    if dm > xl and vm > yl else f"region (15): |d| ≤ {dm:.3g} cm, |v| ≤ {vm:.3g} m/s",
+                    transform=ax.transAxes, fontsize=7, va="bottom")
         ax.set_xlabel(f"d{i + 1} (cm)")
-        ax.set_ylabel(f"ḋ{i + 1} (m/s)")
+        ax.set_ylabel(rf"$\dot d_{i + 1}$ (m/s)")
         ax.set_title(f"storey {i + 1}: phase-plane trajectory", fontsize=9)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    axes[0].legend(fontsize=8, loc="upper right")
     save(fig, "fig5_trajectory.png")
 
     fig, ax = plt.subplots(figsize=(8, 3.5))
