@@ -30,6 +30,8 @@ __all__ = ["ShearFrameSim", "SimResult", "Divergence", "model_matrices", "DEFAUL
 
 DEFAULT_TIMESTEP = 1e-3  # s: RK4 at 1 ms reproduces the exact solution to ~3e-9 relative RMS
 _MAX_FORCE = 1e10  # N: MuJoCo treats larger controls as a numerical blow-up (mjMAXVAL) and zeroes them
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+_BADCTRL = int(mujoco.mjtWarning.mjWARN_BADCTRL)
 
 
 @dataclass(frozen=True)
@@ -190,6 +192,15 @@ class ShearFrameSim:
         self._kg, self._cg = kg, cg
 
     # ------------------------------------------------------------------ helpers
+    def _kernel(self):
+        """The compiled kernels bound to this simulation (:class:`dobc_mj.fast.SimKernel`), or None."""
+        kern = self.__dict__.get("_fast_kernel", False)
+        if kern is False:
+            from .fast import SimKernel
+
+            kern = self._fast_kernel = SimKernel.for_sim(self)
+        return kern
+
     def physics_grid(self, duration: float) -> np.ndarray:
         """Physics step times t_k = k h covering [0, duration]."""
         N = int(round(duration / self.h))
@@ -292,6 +303,15 @@ class ShearFrameSim:
         """
         if self.done:
             raise RuntimeError("the episode is over: call begin() again")
+        kern = self._kernel()
+        if kern is not None:  # the loop below, compiled (dobc_mj.fast): the same writes, the same mj_step calls
+            Ua = None if U is None else np.asarray(U, float)
+            if Ua is None or Ua.shape == (self.n,):
+                smp = kern.advance(None if Ua is None else np.ascontiguousarray(Ua))
+                self.k += 1
+                n = self.n
+                return {"acc_abs": smp[:n].copy(), "drift": smp[n : 2 * n].copy(), "ground_acc": float(smp[4 * n]),
+                        "U": smp[2 * n : 3 * n].copy(), "omega0": smp[3 * n : 4 * n].copy()}  # fmt: skip
         m, d = self.model, self.data
         if U is not None:
             d.ctrl[self._u_ids] = self.clip_force(np.asarray(U, float))
@@ -469,15 +489,23 @@ class ShearFrameSim:
         divergence = None
         N = nctrl + 1
         U = None
-        for k in range(nctrl):
+        k0 = self._run_compiled(controller, out, diagnostics, bar)
+        kern = self._kernel()
+        n, limit = self.n, self.divergence_limit
+        warn = d.warning.number
+        for k in range(k0, nctrl):
             dk = d.qpos[qadr]
             vk = d.qvel[vadr]
             if controller is not None:
                 U = controller(k * self.control_period, dk, vk)
-            divergence = self.check(U)
-            if divergence is not None:
-                N = k
-                break
+            Ua = None if U is None else np.asarray(U, float)
+            # check() only when something may be wrong (it returns None otherwise): the same result, cheaper
+            if (warn[_BADQACC] or warn[_BADCTRL] or not np.abs(dk).max() <= limit
+                    or (Ua is not None and not np.abs(Ua).max() <= _MAX_FORCE)):  # fmt: skip
+                divergence = self.check(U)
+                if divergence is not None:
+                    N = k
+                    break
             od[k] = dk
             ov[k] = vk
             ogd[k] = d.qpos[gq]
@@ -488,12 +516,21 @@ class ShearFrameSim:
                     if arr is None:
                         arr = diagnostics[key] = np.zeros((nctrl + 1,) + np.shape(val))
                     arr[k] = val
-            smp = self.advance(U)
-            oacc[k] = smp["acc_abs"]
-            odr[k] = smp["drift"]
-            oga[k] = smp["ground_acc"]
-            oU[k] = smp["U"]
-            ow[k] = smp["omega0"]
+            if kern is not None and (Ua is None or Ua.shape == (n,)):
+                smp = kern.advance(None if Ua is None else np.ascontiguousarray(Ua))
+                self.k += 1
+                oacc[k] = smp[:n]
+                odr[k] = smp[n : 2 * n]
+                oU[k] = smp[2 * n : 3 * n]
+                ow[k] = smp[3 * n : 4 * n]
+                oga[k] = smp[4 * n]
+            else:
+                smp = self.advance(U)
+                oacc[k] = smp["acc_abs"]
+                odr[k] = smp["drift"]
+                oga[k] = smp["ground_acc"]
+                oU[k] = smp["U"]
+                ow[k] = smp["omega0"]
             if bar is not None:
                 bar.update(1)
         else:
@@ -510,3 +547,41 @@ class ShearFrameSim:
         if bar is not None:
             bar.close()
         return self._finish(out, N, diagnostics, divergence, name)
+
+    def _run_compiled(self, controller, out, diagnostics, bar) -> int:
+        """Run what the compiled kernel can of a TSMC / DOBC+TSMC episode; return the first period left to
+        the Python loop (0 when the kernel does not apply, ``nctrl`` when it ran the whole episode)."""
+        from .fast import SimKernel
+
+        kern = self._kernel()
+        if kern is None or controller is None or not SimKernel.supports(controller):
+            return 0
+        nctrl, n = self.nctrl, self.n
+        params = kern.tsmc_parameters(controller)
+        q = params[7].shape[1]
+        rows = {"s": np.zeros((nctrl + 1, n)), "U": np.zeros((nctrl + 1, n)), "omega0_hat": np.zeros((nctrl + 1, n)),
+                "xi_hat": np.zeros((nctrl + 1, q))}  # fmt: skip
+        chunk = nctrl if bar is None else max(1, nctrl // 50)
+        k = 0
+        while k < nctrl:
+            k1 = min(nctrl, k + chunk)
+            kd = kern.run_tsmc(controller, k, k1, out, rows, params, _MAX_FORCE)
+            if bar is not None:
+                bar.update(kd - k)
+            k = kd
+            if kd < k1:
+                break
+        if k > 0:  # the diagnostics TSMCController.diagnostics() would have logged, in its key order
+            from .tsmc import tsmc_control
+
+            parts = tsmc_control(out["d"][:k], out["d_dot"][:k], rows["omega0_hat"][:k], controller.structure,
+                                 controller.gains)  # fmt: skip
+            for key in ("s", "U", "U0", "U1", "U2", "omega0_hat", "xi_hat"):
+                if key == "xi_hat" and controller.observer is None:
+                    continue
+                arr = rows.get(key)
+                if arr is None:
+                    arr = np.zeros((nctrl + 1, n))
+                    arr[:k] = getattr(parts, key)
+                diagnostics[key] = arr
+        return k

@@ -390,6 +390,12 @@ class TSMCController(Controller):
         self._x, self._s, self._w, self._U, self._U_held = x, s, w, U, U
         return U.copy()
 
+    def _restore_last_call(self, x, s, w, U) -> None:
+        """Set the state a call returning ``U`` for x = [d; ḋ] would leave (used by the compiled closed loop of
+        :mod:`dobc_mj.fast`, which inlines :meth:`__call__`; the observer is restored separately)."""
+        self._started = True
+        self._x, self._s, self._w, self._U, self._U_held = x, s, w, U, U
+
     def diagnostics(self) -> dict[str, np.ndarray]:
         """Signals of the last call, copies: ``s`` (m), ``U``, ``U0``, ``U1``, ``U2``, ``omega0_hat`` (N), and
         ``xi_hat`` with an observer. ``U`` is the commanded force (not a value given to :meth:`notify_applied`).

@@ -287,6 +287,11 @@ class ShearFrameEnv(gymnasium.Env):
         self.render_magnification = float(render_magnification)
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.control_period}
 
+        # Inputs of the compiled step (writable float64 copies; see _step_compiled).
+        self._kernel_F = np.array(self.force_limit, dtype=float)
+        self._kernel_dref = np.array(self.drift_ref, dtype=float)
+        self._kernel_par = np.array([self.drift_weight, self.acc_weight, self.ctrl_weight, self.acc_ref, 0.0, 0.0])
+        self._plain_obs = not (self.obs_ground_acc or self.obs_acc_abs or self.obs_delay or np.any(std > 0))
         self._sims: dict[tuple, ShearFrameSim] = {}
         self._motions: collections.OrderedDict = collections.OrderedDict()
         self._renderer = None
@@ -432,6 +437,9 @@ class ShearFrameEnv(gymnasium.Env):
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != (self.n,):
             raise ValueError(f"action must have {self.n} entries (one per storey), got shape {np.shape(action)}")
+        kern = self.sim._kernel()
+        if kern is not None:
+            return self._step_compiled(kern, a)
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action has a non-finite entry: {a}")
         U = np.clip(a, -1.0, 1.0) * self.force_limit
@@ -462,6 +470,49 @@ class ShearFrameEnv(gymnasium.Env):
             "reward_acc": r_acc,
             "reward_ctrl": r_ctrl,
         }
+        if terminated:
+            info |= {
+                "divergence": str(divergence),
+                "divergence_time": divergence.time,
+                "divergence_storey": divergence.storey,
+                "divergence_value": divergence.value,
+            }
+        return obs, reward, terminated, truncated, info
+
+    def _step_compiled(self, kern, a):
+        """:meth:`step` with the physics, the state read-back and the reward terms in one compiled call
+        (:meth:`dobc_mj.fast.SimKernel.env_step`): the same numbers, bitwise."""
+        n, sim = self.n, self.sim
+        out = np.empty(6 * n + 4)
+        par = self._kernel_par
+        par[5] = sim.divergence_limit
+        status = kern.env_step(np.ascontiguousarray(a), self._kernel_F, self._kernel_dref, par, out)
+        if status == 1:
+            raise ValueError(f"action has a non-finite entry: {a}")
+        sim.k += 1
+        d, d_dot = out[:n], out[n : 2 * n]
+        ground_acc, r_drift, r_acc, r_ctrl = out[6 * n :].tolist()
+        reward = r_drift + r_acc + r_ctrl
+        divergence = sim.check() if status == 2 else None  # status 0: check() would find nothing
+        terminated = divergence is not None
+        truncated = (not terminated) and sim.done
+        self._active = not (terminated or truncated)
+        obs = out[: 2 * n].copy() if self._plain_obs else self._observe(d, d_dot)
+        t = sim.time
+        info = {
+            "t": t,
+            "d": d,
+            "d_dot": d_dot,
+            "drift": out[2 * n : 3 * n],
+            "sample_t": t - sim.control_period,
+            "acc_abs": out[3 * n : 4 * n],
+            "ground_acc": ground_acc,
+            "U": out[4 * n : 5 * n],
+            "omega0": out[5 * n : 6 * n],
+            "reward_drift": r_drift,
+            "reward_acc": r_acc,
+            "reward_ctrl": r_ctrl,
+        }  # the arrays are views of this step's own buffer: nothing is shared with the env or other steps
         if terminated:
             info |= {
                 "divergence": str(divergence),

@@ -51,8 +51,9 @@ def structures(draw):
     pos = st.floats(1e-2, 1e3)
     m = np.array(draw(st.lists(st.floats(1e3, 1e7), min_size=n, max_size=n)))
     k = np.array(draw(st.lists(st.floats(1e5, 1e10), min_size=n, max_size=n)))
-    c = np.array(draw(st.lists(st.floats(0, 1e7), min_size=n, max_size=n)))
-    gd = np.array(draw(st.lists(st.floats(0, 1e6), min_size=n, max_size=n)))
+    # A damper is absent (0) or physical (≥ 1e-2 N s/m): subnormal values would be flushed to zero by MuJoCo.
+    c = np.array(draw(st.lists(st.one_of(st.just(0.0), st.floats(1e-2, 1e7)), min_size=n, max_size=n)))
+    gd = np.array(draw(st.lists(st.one_of(st.just(0.0), st.floats(1e-2, 1e6)), min_size=n, max_size=n)))
     s = shear_building(m, k, c, ground_dampers=gd)
     K = s.K.copy()
     if n > 2 and draw(st.booleans()):  # a non-adjacent link (bracing)

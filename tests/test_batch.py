@@ -1,0 +1,201 @@
+"""Fast paths (dobc_mj.fast): the batched sweep equals the per-episode runs, and the compiled kernels compute
+what the Python paths compute (physics bitwise, controls to round-off), divergences included."""
+
+import gymnasium
+import numpy as np
+import pytest
+
+import envs  # noqa: F401  (registers the id)
+from dobc_mj import fast
+from dobc_mj.controllers import make_controller
+from dobc_mj.disturbance import paper_exosystem
+from dobc_mj.simulation import ShearFrameSim
+from dobc_mj.tsmc import TSMCController
+from envs.shear_frame_v0 import run_episode
+
+needs_jit = pytest.mark.skipif(not fast.available(), reason="compiled kernels not available (numba missing)")
+
+
+def rel(a, b):
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+@pytest.fixture(scope="module")
+def ground(paper, elcentro):
+    return ShearFrameSim(paper).ground_on_grid(elcentro.truncated(2.5))[1]
+
+
+def python_sim(structure, **kw):
+    sim = ShearFrameSim(structure, **kw)
+    sim._fast_kernel = None  # no compiled kernel: the plain-Python loop
+    return sim
+
+
+# ---------------------------------------------------------------------------------------------- batch
+@pytest.mark.parametrize("control_period", [None, 0.005])
+def test_batch_equals_the_per_episode_runs(paper, ground, control_period):
+    """Perturbed plants stepped together in mujoco.batch with the vectorised DOBC+TSMC: each row is its own
+    ShearFrameSim.run to 1e-9 (one of them diverges and is stopped at the same step)."""
+    exo = paper_exosystem()
+    factors = [0.0, 0.15, 0.3, -0.3]  # MCK × (1 + f); −30 % makes DOBC+TSMC blow up after ~1.8 s
+    plants = [paper.perturbed(f) for f in factors]
+    res = fast.run_batch(plants, ground, make_controller("dobc-tsmc", paper), exosystem=exo,
+                         control_period=control_period, nthread=2)  # fmt: skip
+    assert res.diverged.tolist() == [False, False, False, True]
+    for i, p in enumerate(plants):
+        r = ShearFrameSim(p).run(ground, controller=make_controller("dobc-tsmc", paper), exosystem=exo,
+                                 control_period=control_period)  # fmt: skip
+        N = r.t.size
+        assert r.diverged == res.diverged[i]
+        np.testing.assert_array_equal(res.t[:N], r.t)
+        last = N if r.diverged else N - 1  # U, accelerations and ω̂0 rows exist up to t_{N-1}
+        for got, want, what in (
+            (res.d[i, :N], r.d, "d"),
+            (res.d_dot[i, :N], r.d_dot, "d_dot"),
+            (res.U[i, :last], r.diagnostics["U"][:last], "U"),
+            (res.U_applied[i, :last], r.U[:last], "U applied"),
+            (res.acc_abs[i, :last], r.acc_abs[:last], "acc_abs"),
+            (res.omega0_hat[i, :last], r.diagnostics["omega0_hat"][:last], "omega0_hat"),
+        ):
+            assert rel(got, want) <= 1e-9, (factors[i], what, rel(got, want))
+    assert np.max(np.abs(res.d[0])) > 1e-3  # a real response was compared
+
+
+def test_batch_law_rows_equal_the_scalar_controller(paper, rng):
+    """BatchTSMC over (nsim, n) equals TSMCController.__call__ row by row, observer included (3 calls)."""
+    nsim = 5
+    proto = make_controller("dobc-tsmc", paper)
+    proto.reset(1e-3)
+    law = fast.BatchTSMC(proto, nsim)
+    scalars = [make_controller("dobc-tsmc", paper) for _ in range(nsim)]
+    for c in scalars:
+        c.reset(1e-3)
+    for _ in range(3):
+        d = rng.normal(0, 0.02, (nsim, 4))
+        v = rng.normal(0, 0.2, (nsim, 4))
+        U = law(d, v)
+        for i, c in enumerate(scalars):
+            Ui = c(0.0, d[i], v[i])
+            np.testing.assert_allclose(U[i], Ui, rtol=1e-12, atol=1e-9 * np.max(np.abs(Ui)))
+            np.testing.assert_allclose(law.omega0_hat[i], c.diagnostics()["omega0_hat"], rtol=1e-9, atol=1e-6)
+
+
+def test_batch_rejects_bad_input(paper, ground):
+    ctrl = make_controller("dobc-tsmc", paper)
+    with pytest.raises(ValueError, match="at least one plant"):
+        fast.run_batch([], ground, ctrl)
+    from dobc_mj.structure import shear_building
+
+    with pytest.raises(ValueError, match="4 storeys"):
+        fast.run_batch([paper, shear_building([1e6] * 3, [1e9] * 3, [1e6] * 3)], ground, ctrl)
+    with pytest.raises(ValueError, match="reset"):
+        fast.BatchTSMC(make_controller("dobc-tsmc", paper), 2)
+
+
+# ---------------------------------------------------------------------------------------------- kernels
+@needs_jit
+def test_numpy_pairwise_sum_is_reproduced_bitwise(rng):
+    for n in [0, 1, 3, 7, 8, 9, 15, 16, 127, 128, 129, 255, 256, 257, 1000, 4099]:
+        x = rng.standard_normal(n) * 10.0 ** rng.uniform(-8, 8, n)
+        assert fast.np_sum(x) == np.sum(x), n
+
+
+@needs_jit
+@pytest.mark.parametrize("name", ["dobc-tsmc", "tsmc"])
+@pytest.mark.parametrize("control_period", [None, 0.005])
+def test_compiled_closed_loop_equals_the_python_loop(paper, ground, name, control_period):
+    exo = paper_exosystem()
+    kw = {"controller": None, "exosystem": exo, "control_period": control_period}
+    sim_c = ShearFrameSim(paper)
+    r_c = sim_c.run(ground, **(kw | {"controller": make_controller(name, paper)}))
+    assert sim_c._kernel() is not None  # the compiled path was the one taken
+    r_p = python_sim(paper).run(ground, **(kw | {"controller": make_controller(name, paper)}))
+    assert r_c.divergence is None and r_p.divergence is None
+    for key in ("d", "d_dot", "acc_abs", "drift", "U", "omega0", "ground_acc", "ground_disp", "base_shear"):
+        assert rel(getattr(r_c, key), getattr(r_p, key)) <= 1e-12, key
+    assert list(r_c.diagnostics) == list(r_p.diagnostics)
+    for key, val in r_p.diagnostics.items():
+        scale = max(np.max(np.abs(val)), np.max(np.abs(r_p.U)) * 1e-6)  # ω̂0 is tiny without ω1's excitation
+        assert np.max(np.abs(r_c.diagnostics[key] - val)) <= 1e-9 * scale, key
+
+
+@needs_jit
+def test_compiled_loop_leaves_the_controller_as_its_own_calls_would(paper, ground):
+    """After the run, the next call and diagnostics() are those of the Python loop's controller."""
+    exo = paper_exosystem()
+    c_c, c_p = make_controller("dobc-tsmc", paper), make_controller("dobc-tsmc", paper)
+    ShearFrameSim(paper).run(ground, controller=c_c, exosystem=exo, progress=True)  # chunked kernel calls
+    python_sim(paper).run(ground, controller=c_p, exosystem=exo)
+    d, v = np.full(4, 1e-3), np.full(4, -1e-2)
+    U_c, U_p = c_c(0.0, d, v), c_p(0.0, d, v)
+    np.testing.assert_allclose(U_c, U_p, rtol=1e-12, atol=1e-9 * np.max(np.abs(U_p)))
+    for key, val in c_p.diagnostics().items():
+        np.testing.assert_allclose(c_c.diagnostics()[key], val, rtol=1e-9, atol=1e-6, err_msg=key)
+
+
+@needs_jit
+@pytest.mark.parametrize(("factor", "limit", "reason"), [(-0.3, None, "huge force"), (0.0, 0.004, "divergence limit")])
+def test_divergence_is_handed_back_and_reported_the_same(paper, ground, factor, limit, reason):
+    plant = paper.perturbed(factor)
+    exo = paper_exosystem()
+    r_c = ShearFrameSim(plant, divergence_limit=limit).run(ground, controller=make_controller("dobc-tsmc", paper),
+                                                           exosystem=exo)  # fmt: skip
+    r_p = python_sim(plant, divergence_limit=limit).run(ground, controller=make_controller("dobc-tsmc", paper),
+                                                        exosystem=exo)  # fmt: skip
+    assert r_c.diverged and r_p.diverged and reason in r_c.divergence.reason
+    assert (r_c.divergence.time, r_c.divergence.storey, r_c.divergence.reason) == (
+        r_p.divergence.time, r_p.divergence.storey, r_p.divergence.reason)
+    assert r_c.t.size == r_p.t.size and rel(r_c.d, r_p.d) <= 1e-9
+
+
+@needs_jit
+def test_compiled_env_step_is_bitwise_the_python_step(paper):
+    """Same actions (saturating ones included), same observations, rewards, infos — to the last bit."""
+    kw = {"duration": 1.0, "disturbance": True, "perturbation": 0.1, "force_limit": 2e6}
+    env_c = gymnasium.make("dobc_mj/ShearFrame-v0", **kw)
+    env_p = gymnasium.make("dobc_mj/ShearFrame-v0", **kw)
+    rng = np.random.default_rng(0)
+    obs_c, _ = env_c.reset(seed=1)
+    obs_p, _ = env_p.reset(seed=1)
+    for sim in env_p.unwrapped._sims.values():
+        sim._fast_kernel = None
+    assert env_c.unwrapped.sim._kernel() is not None and env_p.unwrapped.sim._kernel() is None
+    k = 0
+    while True:
+        a = rng.uniform(-1.5, 1.5, 4)
+        oc, rc, tc, trc, ic = env_c.step(a)
+        op, rp, tp, trp, ip = env_p.step(a)
+        np.testing.assert_array_equal(oc, op)
+        assert (rc, tc, trc) == (rp, tp, trp)
+        assert ic.keys() == ip.keys()
+        for key in ic:
+            np.testing.assert_array_equal(ic[key], ip[key], err_msg=key)
+        k += 1
+        if tc or trc:
+            break
+    assert k == env_c.unwrapped.n_steps
+    with pytest.raises(ValueError, match="non-finite"):
+        env_c.reset()
+        env_c.step([0.0, np.nan, 0.0, 0.0])
+
+
+@needs_jit
+def test_env_episode_with_a_controller_matches_the_python_path(paper):
+    out_c = run_episode(gymnasium.make("dobc_mj/ShearFrame-v0", duration=1.0), make_controller("lqr", paper))
+    env_p = gymnasium.make("dobc_mj/ShearFrame-v0", duration=1.0)
+    for sim in env_p.unwrapped._sims.values():
+        sim._fast_kernel = None
+    out_p = run_episode(env_p, make_controller("lqr", paper))
+    for key in ("d", "d_dot", "U", "reward", "acc_abs"):
+        np.testing.assert_array_equal(out_c[key], out_p[key], err_msg=key)
+
+
+def test_supports_only_the_exact_tsmc_types(paper):
+    class Custom(TSMCController):
+        def __call__(self, t, d, d_dot):
+            return super().__call__(t, d, d_dot) * 0.5
+
+    assert fast.SimKernel.supports(make_controller("dobc-tsmc", paper))
+    assert fast.SimKernel.supports(make_controller("tsmc", paper))
+    assert not fast.SimKernel.supports(Custom(paper))
+    assert not fast.SimKernel.supports(make_controller("lqr", paper))
