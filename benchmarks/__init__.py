@@ -1,0 +1,1 @@
+"""Benchmarks of dobc-mj (not part of the test suite): ``python -m benchmarks [--quick]``."""
