@@ -75,6 +75,9 @@ class PaperConfig:
         Actuator saturation; None = unlimited (the paper has none).
     replays : bool
         Write Rerun recordings of the controlled runs.
+    sweep : tuple of float
+        Extra perturbation factors run controlled-only for every reading, to locate where the closed loop
+        stops being stable (the report's robustness map); () to skip.
     """
 
     record: str = "elcentro"
@@ -87,6 +90,7 @@ class PaperConfig:
     readings: tuple = ("MCK", "KC", "M")
     force_limit: float | None = None
     replays: bool = True
+    sweep: tuple = (-0.20, -0.10, -0.05, -0.02, 0.10, 0.25)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -156,6 +160,44 @@ def _simulate(config: PaperConfig, progress: bool) -> tuple[list[PaperCase], obj
     if bar is not None:
         bar.close()
     return out, motion, design
+
+
+def _robustness_map(config: PaperConfig, cases: list[PaperCase], motion, progress: bool) -> list[dict]:
+    """Stability and peak response of DOBC+TSMC over perturbation factors × readings (controlled runs only)."""
+    from .controllers import make_controller
+
+    nominal = paper_building()
+    exo = paper_exosystem(np.asarray(config.xi0, float))
+    done = {(c.factor, c.reading): c.controlled for c in cases}
+    factors = sorted(set(config.sweep) | {c.factor for c in cases})
+    todo = [(f, r) for f in factors for r in config.readings if (f, r) not in done and not (f == 0 and (0.0, "MCK") in done)]
+    bar = None
+    if progress and todo:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), desc="robustness map", unit="run")
+    rows = []
+    for f in factors:
+        for r in config.readings:
+            res = done.get((f, r)) or (done.get((0.0, "MCK")) if f == 0 else None)
+            if res is None:
+                plant = nominal.perturbed(f, r)
+                sim = ShearFrameSim(plant, timestep=config.timestep, force_limit=config.force_limit)
+                res = sim.run_record(motion, controller=make_controller("dobc-tsmc", nominal, observer=config.observer),
+                                     control_period=config.control_period, exosystem=exo)
+                if bar is not None:
+                    bar.update(1)
+            div = res.divergence
+            rows.append({
+                "factor": f, "reading": r, "diverged": div is not None,
+                "diverged_at_s": None if div is None else div.time,
+                "diverged_storey": None if div is None else div.storey,
+                "peak_d4_m": None if div is not None else float(np.max(np.abs(res.d[:, -1]))),
+                "peak_U_MN": None if div is not None else float(np.max(np.abs(res.U)) / 1e6),
+            })
+    if bar is not None:
+        bar.close()
+    return rows
 
 
 # ------------------------------------------------------------------------------------------- analysis
@@ -510,6 +552,26 @@ def _report(summary: dict, figures: dict[str, str]) -> str:
             "law's gains (K1, K2 ≈ 3–6 s⁻²) can restore, so the closed loop is unstable.",
             "",
         ]
+    if summary.get("robustness_map"):
+        rm = summary["robustness_map"]
+        readings = list(dict.fromkeys(r["reading"] for r in rm))
+        lines += [
+            "### Robustness map",
+            "",
+            "DOBC+TSMC (nominal model) on plants perturbed by a factor f under each reading: peak |d4| when stable, "
+            "the time and storey of divergence otherwise.",
+            "",
+            "| f | " + " | ".join(readings) + " |",
+            "| --- |" + " --- |" * len(readings),
+        ]
+        for f in sorted({r["factor"] for r in rm}):
+            cells = []
+            for rd in readings:
+                r = next(x for x in rm if x["factor"] == f and x["reading"] == rd)
+                cells.append(f"diverges at {r['diverged_at_s']:.2f} s (storey {r['diverged_storey']})" if r["diverged"]
+                             else f"stable, peak d4 {100 * r['peak_d4_m']:.2f} cm")
+            lines.append(f"| {f:+.0%} | " + " | ".join(cells) + " |")
+        lines.append("")
     lines += [
         "## Theorem 2 on the nominal run",
         "",
@@ -577,6 +639,7 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
     folder = Path(output)
     folder.mkdir(parents=True, exist_ok=True)
     cases, motion, design = _simulate(config, progress)
+    robustness = _robustness_map(config, cases, motion, progress) if config.sweep else []
     by_key = {c.key: c for c in cases}
     nom = by_key["nominal"]
     rows = {c.key: {"label": c.label, "factor": c.factor, "reading": c.reading} | _metrics_row(c) for c in cases}
@@ -600,6 +663,7 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
         "chattering_power_fraction": chat,
         "singularity": singular,
         "cases": rows,
+        "robustness_map": robustness,
         "versions": _versions(),
         "command": " ".join(sys.argv),
     }
@@ -655,6 +719,7 @@ def add_paper_parser(subparsers):
     p.add_argument("-o", "--output", default="dobc-mj-output/paper", help="output folder (default dobc-mj-output/paper)")
     p.add_argument("--recordings", default="recordings", help="folder for the .rrd replays (default recordings)")
     p.add_argument("--no-replays", action="store_true", help="do not write Rerun replays")
+    p.add_argument("--no-sweep", action="store_true", help="skip the robustness map (extra perturbation factors)")
     p.add_argument("--json", metavar="FILE", help="also copy summary.json to FILE")
     p.set_defaults(func=_cmd_paper)
     return p
@@ -667,7 +732,8 @@ def _cmd_paper(args) -> int:
         raise ValueError(f"--xi0 must be comma-separated numbers, got {args.xi0!r}") from None
     config = PaperConfig(record=args.record, duration=args.duration, timestep=args.timestep,
                          control_period=args.control_period, observer=args.observer, xi0=xi0,
-                         force_limit=args.force_limit, replays=not args.no_replays)
+                         force_limit=args.force_limit, replays=not args.no_replays,
+                         **({"sweep": ()} if args.no_sweep else {}))
     out = Path(args.output)
     print(f"dobc-mj paper: writing into {out.resolve()}")
     summary = run_paper(config, out, recordings=args.recordings, progress=True)

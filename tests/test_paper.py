@@ -74,3 +74,16 @@ def test_softened_plant_divergence_is_reported_not_crashed(paper_run):
     assert "Diverging cases" in (out / "report.md").read_text()
     robust = [c for c in summary["claims"] if c["claim"].startswith("Robust to -25%")][0]
     assert robust["verdict"] != "holds"
+
+
+def test_robustness_map_covers_every_factor_and_reading(paper_run):
+    out, _, summary = paper_run
+    rm = summary["robustness_map"]
+    factors = {r["factor"] for r in rm}
+    assert {-0.25, 0.0, 0.5} <= factors and len(rm) == 3 * len(factors)
+    for r in rm:
+        assert r["diverged"] == (r["peak_d4_m"] is None) == (r["diverged_at_s"] is not None)
+    # The −25 % K, C run of the map is the same run as the case reported above.
+    kc = next(r for r in rm if r["factor"] == -0.25 and r["reading"] == "KC")
+    assert kc["diverged_at_s"] == summary["cases"]["KC-25pct"]["divergence"]["time"]
+    assert "### Robustness map" in (out / "report.md").read_text()
