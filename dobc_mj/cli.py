@@ -70,19 +70,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     p.set_defaults(func=_cmd_validate)
 
-    for module, adder in (
-        ("observer_design", "add_design_observer_parser"),
-        ("paper", "add_paper_parser"),
-        ("compare", "add_compare_parser"),
-        ("replay", "add_replay_parser"),
-    ):
-        try:
-            mod = __import__(f"dobc_mj.{module}", fromlist=[adder])
-        except ModuleNotFoundError as exc:
-            if exc.name != f"dobc_mj.{module}":
-                raise
-            continue
-        getattr(mod, adder)(sub)
+    from .compare import add_compare_parser
+    from .observer_design import add_design_observer_parser
+    from .paper import add_paper_parser
+    from .replay import add_replay_parser
+
+    for add in (add_paper_parser, add_design_observer_parser, add_compare_parser, add_replay_parser):
+        add(sub)
     return parser
 
 
