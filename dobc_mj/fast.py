@@ -561,6 +561,8 @@ class BatchTSMC:
 
     def __call__(self, d: np.ndarray, d_dot: np.ndarray) -> np.ndarray:
         """U (nsim, n) N for the measured d, ḋ (nsim, n) at t_k (the observer first advanced to t_k)."""
+        from .tsmc import reaching_terms
+
         n = self.n
         x = np.concatenate((d, d_dot), axis=1)
         if self.has_observer:
@@ -578,17 +580,7 @@ class BatchTSMC:
         else:
             w = np.zeros((self.nsim, n))
         self._started = True
-        dd, v = x[:, :n], x[:, n:]
-        av = np.abs(v)
-        s = np.copysign(av**self._gamma, v)
-        s *= self._beta
-        s += dd
-        a = np.copysign(av**self._gamma2, v)
-        a *= self._inv_bg
-        b = np.copysign(np.abs(s) ** self._rho, s)
-        b *= self._K2
-        a += b
-        a += self._K1 * s
+        s, a = reaching_terms(x[:, :n], x[:, n:], self)
         if self._m_diag is None:
             a = a @ self._MT
         else:

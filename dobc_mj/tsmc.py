@@ -243,6 +243,26 @@ def tsmc_control(d, d_dot, omega0_hat, structure: Structure, gains: TSMCGains = 
     return TSMCOutput(U0 + U1 + U2, U0, U1, U2, s)
 
 
+def reaching_terms(d, v, law) -> tuple[np.ndarray, np.ndarray]:
+    """s of (12) and a = β⁻¹γ⁻¹ sig(ḋ)^(2−γ) + K1 s + K2 sig(s)^ρ, so that U = C ḋ + K d − M a − ω̂0 (14).
+
+    Elementwise on (n,) or (nsim, n) arrays; ``law`` carries the precomputed gain vectors (``_beta``,
+    ``_gamma``, ``_gamma2`` = 2 − γ, ``_inv_bg`` = 1/(βγ), ``_K1``, ``_K2``, ``_rho``) of a
+    :class:`TSMCController` or of the batched law in :mod:`dobc_mj.fast`. The hot path of both: few temporaries.
+    """
+    av = np.abs(v)
+    s = np.copysign(av**law._gamma, v)
+    s *= law._beta
+    s += d
+    a = np.copysign(av**law._gamma2, v)
+    a *= law._inv_bg
+    b = np.copysign(np.abs(s) ** law._rho, s)
+    b *= law._K2
+    a += b
+    a += law._K1 * s
+    return s, a
+
+
 class TSMCController(Controller):
     """DOBC+TSMC (14) sampled every control period; "TSMC" alone without an observer.
 
@@ -368,18 +388,8 @@ class TSMCController(Controller):
                 obs.reset(x)
                 w = obs.omega0_hat
         self._started = True
-        d, v = x[:n], x[n:]
-        av = np.abs(v)
-        s = np.copysign(av**self._gamma, v)
-        s *= self._beta
-        s += d
-        # a = β⁻¹γ⁻¹ sig(ḋ)^(2−γ) + K1 s + K2 sig(s)^ρ;  U = [K C] x − (M a + ω̂0)  (in place, 4-vectors)
-        a = np.copysign(av**self._gamma2, v)
-        a *= self._inv_bg
-        b = np.copysign(np.abs(s) ** self._rho, s)
-        b *= self._K2
-        a += b
-        a += self._K1 * s
+        # U = [K C] x − (M a + ω̂0), a = β⁻¹γ⁻¹ sig(ḋ)^(2−γ) + K1 s + K2 sig(s)^ρ
+        s, a = reaching_terms(x[:n], x[n:], self)
         if self._m_diag is None:
             a = self._M @ a
         else:

@@ -452,20 +452,29 @@ class ShearFrameEnv(gymnasium.Env):
         r_ctrl = -self.ctrl_weight * float(np.mean((sample["U"] / self.force_limit) ** 2))
         reward = r_drift + r_acc + r_ctrl
         divergence = sim.check()
+        obs = self._observe(d, d_dot)
+        return self._conclude(obs, reward, divergence, d.copy(), d_dot.copy(), drift, sample["acc_abs"].copy(),
+                              sample["ground_acc"], sample["U"].copy(), np.array(sample["omega0"], float),
+                              r_drift, r_acc, r_ctrl)  # fmt: skip
+
+    def _conclude(self, obs, reward, divergence, d, d_dot, drift, acc_abs, ground_acc, U, omega0, r_drift, r_acc,
+                  r_ctrl):  # fmt: skip
+        """(obs, reward, terminated, truncated, info) of a step, from what it measured (arrays owned by info)."""
+        sim = self.sim
         terminated = divergence is not None
         truncated = (not terminated) and sim.done
         self._active = not (terminated or truncated)
-        obs = self._observe(d, d_dot)
+        t = sim.time
         info = {
-            "t": sim.time,
-            "d": d.copy(),
-            "d_dot": d_dot.copy(),
+            "t": t,
+            "d": d,
+            "d_dot": d_dot,
             "drift": drift,
-            "sample_t": sim.time - sim.control_period,
-            "acc_abs": sample["acc_abs"].copy(),
-            "ground_acc": sample["ground_acc"],
-            "U": sample["U"].copy(),
-            "omega0": np.array(sample["omega0"], float),
+            "sample_t": t - sim.control_period,
+            "acc_abs": acc_abs,
+            "ground_acc": ground_acc,
+            "U": U,
+            "omega0": omega0,
             "reward_drift": r_drift,
             "reward_acc": r_acc,
             "reward_ctrl": r_ctrl,
@@ -494,33 +503,10 @@ class ShearFrameEnv(gymnasium.Env):
         ground_acc, r_drift, r_acc, r_ctrl = out[6 * n :].tolist()
         reward = r_drift + r_acc + r_ctrl
         divergence = sim.check() if status == 2 else None  # status 0: check() would find nothing
-        terminated = divergence is not None
-        truncated = (not terminated) and sim.done
-        self._active = not (terminated or truncated)
         obs = out[: 2 * n].copy() if self._plain_obs else self._observe(d, d_dot)
-        t = sim.time
-        info = {
-            "t": t,
-            "d": d,
-            "d_dot": d_dot,
-            "drift": out[2 * n : 3 * n],
-            "sample_t": t - sim.control_period,
-            "acc_abs": out[3 * n : 4 * n],
-            "ground_acc": ground_acc,
-            "U": out[4 * n : 5 * n],
-            "omega0": out[5 * n : 6 * n],
-            "reward_drift": r_drift,
-            "reward_acc": r_acc,
-            "reward_ctrl": r_ctrl,
-        }  # the arrays are views of this step's own buffer: nothing is shared with the env or other steps
-        if terminated:
-            info |= {
-                "divergence": str(divergence),
-                "divergence_time": divergence.time,
-                "divergence_storey": divergence.storey,
-                "divergence_value": divergence.value,
-            }
-        return obs, reward, terminated, truncated, info
+        # The arrays are views of this step's own buffer: nothing is shared with the env or other steps.
+        return self._conclude(obs, reward, divergence, d, d_dot, out[2 * n : 3 * n], out[3 * n : 4 * n], ground_acc,
+                              out[4 * n : 5 * n], out[5 * n : 6 * n], r_drift, r_acc, r_ctrl)  # fmt: skip
 
     @property
     def time(self) -> float:
