@@ -269,7 +269,6 @@ if numba is not None:
         qadr = lay[6 : 6 + n]
         vadr = lay[6 + n : 6 + 2 * n]
         gq, gv = lay[1], lay[2]
-        uid = lay[6 + 2 * n : 6 + 3 * n]
         beta, gam, gam2, inv_bg, K1, K2 = g[0], g[1], g[2], g[3], g[4], g[5]
         x = np.empty(nx)
         xi = np.empty(q)

@@ -220,7 +220,7 @@ class ObserverCertificate:
             f"  proved decay rate  : {self.decay_rate:.4g} 1/s",
             f"  LMI (10) max eig   : {self.lmi10_max_eig:.4g}  (at lam = {self.lam:.4g}; "
             f"smallest lam for this P: {self.lam_lmi:.4g})",
-            f"  LMI (11) max eig   : "
+            "  LMI (11) max eig   : "
             + ", ".join(f"{k} {v:.4g}" for k, v in self.lmi11_by_interpretation),
             f"  H-inf norm w1->e   : {self.hinf:.4g} (at {self.hinf_frequency:.4g} rad/s)  "
             f"<= lam: {self.hinf <= self.lam}",

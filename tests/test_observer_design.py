@@ -18,7 +18,6 @@ from dobc_mj.observer_design import (
     PAPER_P,
     CertificateError,
     InfeasibleDesignError,
-    ObserverDesign,
     SolverUnavailableError,
     ThetaError,
     UnobservableError,
