@@ -33,7 +33,7 @@ import mujoco  # noqa: E402
 import mujoco.rollout  # noqa: E402
 
 import envs  # noqa: E402,F401  (registers dobc_mj/ShearFrame-v0)
-from dobc_mj import fast  # noqa: E402
+from dobc_mj import fast, library_versions  # noqa: E402
 from dobc_mj.controllers import make_controller  # noqa: E402
 from dobc_mj.disturbance import PAPER_V, PAPER_W, DEFAULT_XI0, Exosystem, paper_exosystem  # noqa: E402
 from dobc_mj.ground_motion import load_record  # noqa: E402
@@ -415,25 +415,16 @@ def print_table(rows, verdict) -> None:
 
 
 def machine() -> dict:
-    import scipy
-
-    try:
-        import numba
-
-        numba_version = numba.__version__
-    except ImportError:
-        numba_version = None
-
     cpu = ""
     with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
                 cpu = line.split(":", 1)[1].strip()
                 break
-    return {"python": platform.python_version(), "platform": platform.platform(), "cpu": cpu,
-            "cpu_count": os.cpu_count(), "mujoco": mujoco.__version__, "numpy": np.__version__,
-            "scipy": scipy.__version__, "numba": numba_version, "gymnasium": gymnasium.__version__,
-            "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None}  # fmt: skip
+    return library_versions() | {
+        "platform": platform.platform(), "cpu": cpu, "cpu_count": os.cpu_count(),
+        "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
+    }  # fmt: skip
 
 
 def main(argv=None) -> int:

@@ -15,7 +15,24 @@ try:
 except PackageNotFoundError:  # a source checkout that was not installed
     __version__ = "0.0.0+local"
 
-__all__ = ["Structure", "paper_building", "shear_building", "__version__"]
+__all__ = ["Structure", "paper_building", "shear_building", "library_versions", "__version__"]
+
+_LIBRARIES = ("numpy", "scipy", "mujoco", "cvxpy", "clarabel", "control", "gymnasium", "rerun-sdk", "matplotlib",
+              "numba")  # fmt: skip
+
+
+def library_versions() -> dict[str, str | None]:
+    """Python and the installed versions of the libraries a result depends on (for JSON provenance)."""
+    import platform
+
+    out: dict[str, str | None] = {"python": platform.python_version()}
+    for name in _LIBRARIES:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    out["dobc-mj"] = __version__
+    return out
 
 
 def _register_envs() -> None:

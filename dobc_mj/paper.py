@@ -16,15 +16,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import platform
 import sys
 import time
 from dataclasses import dataclass, field
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
 
+from . import library_versions
 from .disturbance import DEFAULT_XI0, paper_exosystem
 from .ground_motion import load_record
 from .metrics import benchmark_criteria, response_metrics
@@ -48,7 +47,6 @@ CLAIM_THRESHOLDS = {
     "chattering_power_fraction": 0.01,
 }
 
-_VERSIONS = ("numpy", "scipy", "mujoco", "cvxpy", "clarabel", "gymnasium", "rerun-sdk", "matplotlib", "control")
 
 
 @dataclass(frozen=True)
@@ -108,20 +106,6 @@ class PaperCase:
     uncontrolled: SimResult
     controlled: SimResult
     metrics: dict = field(default_factory=dict)
-
-
-def _versions() -> dict:
-    out = {"python": platform.python_version()}
-    for name in _VERSIONS:
-        try:
-            out[name] = version(name)
-        except PackageNotFoundError:
-            out[name] = None
-    try:
-        out["dobc-mj"] = version("dobc-mj")
-    except PackageNotFoundError:
-        out["dobc-mj"] = "source checkout"
-    return out
 
 
 def _cases(config: PaperConfig) -> list[tuple[str, str, float, str]]:
@@ -664,7 +648,7 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
         "singularity": singular,
         "cases": rows,
         "robustness_map": robustness,
-        "versions": _versions(),
+        "versions": library_versions(),
         "command": " ".join(sys.argv),
     }
     figures = _figures(folder, cases, th2, config)
