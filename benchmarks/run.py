@@ -32,17 +32,17 @@ import gymnasium  # noqa: E402
 import mujoco  # noqa: E402
 import mujoco.rollout  # noqa: E402
 
-import envs  # noqa: E402,F401  (registers dobc_mj/ShearFrame-v0)
+import dobc_mj.envs  # noqa: E402,F401  (registers the env ids)
 from dobc_mj import fast, library_versions  # noqa: E402
-from dobc_mj.controllers import make_controller  # noqa: E402
-from dobc_mj.disturbance import PAPER_V, PAPER_W, DEFAULT_XI0, Exosystem, paper_exosystem  # noqa: E402
-from dobc_mj.ground_motion import load_record  # noqa: E402
-from dobc_mj.observer_design import design_observer_gain  # noqa: E402
-from dobc_mj.reference import simulate_reference  # noqa: E402
-from dobc_mj.simulation import ShearFrameSim  # noqa: E402
-from dobc_mj.structure import paper_building, shear_building  # noqa: E402
-from dobc_mj.tsmc import TSMCController, TSMCGains  # noqa: E402
-from dobc_mj.validate import relative_rms_error  # noqa: E402
+from dobc_mj.control.registry import make_controller  # noqa: E402
+from dobc_mj.model.disturbance import PAPER_V, PAPER_W, DEFAULT_XI0, Exosystem, paper_exosystem  # noqa: E402
+from dobc_mj.model.ground_motion import load_record  # noqa: E402
+from dobc_mj.control.observer_design import design_observer_gain  # noqa: E402
+from dobc_mj.physics.reference import simulate_reference  # noqa: E402
+from dobc_mj.physics.simulation import ShearFrameSim  # noqa: E402
+from dobc_mj.model.structure import paper_building, shear_building  # noqa: E402
+from dobc_mj.control.tsmc import TSMCController, TSMCGains  # noqa: E402
+from dobc_mj.physics.validate import relative_rms_error  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TARGETS = {

@@ -3,12 +3,22 @@
 The paper's system (composite disturbance-observer-based control + terminal sliding mode control for
 uncertain structural systems) on a four-storey shear frame shaken through its moving ground.
 
-Importing the package registers the Gymnasium environment ``dobc_mj/ShearFrame-v0``.
+The package is layered; each layer imports only those before it:
+
+* :mod:`dobc_mj.model` — structure, perturbations, ground motions, the exosystem (numpy/scipy);
+* :mod:`dobc_mj.control` — controller interface, observer, TSMC, baselines, registry (never MuJoCo);
+* :mod:`dobc_mj.physics` — MJCF, simulation, compiled kernels, batch, exact reference, validation;
+* :mod:`dobc_mj.evaluation` — ASCE criteria, the comparison suite;
+* :mod:`dobc_mj.envs` (the Gymnasium env) and :mod:`dobc_mj.viz` (replays, figures);
+* :mod:`dobc_mj.jobs` — the paper job; :mod:`dobc_mj.cli` — the ``dobc-mj`` command.
+
+``import dobc_mj`` is light (numpy and scipy); it imports neither MuJoCo, Gymnasium nor matplotlib.
+``import dobc_mj.envs`` registers the Gymnasium environment ``dobc_mj/ShearFrame-v0``.
 """
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .structure import Structure, paper_building, shear_building
+from dobc_mj.model.structure import Structure, paper_building, shear_building
 
 try:
     __version__ = version("dobc-mj")
@@ -33,13 +43,3 @@ def library_versions() -> dict[str, str | None]:
             out[name] = None
     out["dobc-mj"] = __version__
     return out
-
-
-def _register_envs() -> None:
-    import gymnasium
-
-    if "dobc_mj/ShearFrame-v0" not in gymnasium.registry:
-        gymnasium.register(id="dobc_mj/ShearFrame-v0", entry_point="envs.shear_frame_v0:ShearFrameEnv")
-
-
-_register_envs()

@@ -1,8 +1,8 @@
 """Gymnasium environment ``dobc_mj/ShearFrame-v0``: storey forces against an earthquake, in MuJoCo.
 
-The physics is :class:`dobc_mj.simulation.ShearFrameSim` (the one simulation code path of the project: the
+The physics is :class:`dobc_mj.physics.simulation.ShearFrameSim` (the one simulation code path of the project: the
 env only decides *what* to apply and *what* to report). ``run_episode`` drives the env with a
-:class:`dobc_mj.control.Controller`, so that the baselines run through the env can be compared with the
+:class:`dobc_mj.control.base.Controller`, so that the baselines run through the env can be compared with the
 direct simulation.
 """
 
@@ -18,13 +18,12 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-import dobc_mj  # noqa: F401  (registers dobc_mj/ShearFrame-v0)
-from dobc_mj.control import Controller
-from dobc_mj.disturbance import Exosystem, paper_exosystem
-from dobc_mj.ground_motion import DEFAULT_RECORD, G, GroundMotion, load_record
-from dobc_mj.mjcf import scene_xml
-from dobc_mj.simulation import DEFAULT_TIMESTEP, ShearFrameSim
-from dobc_mj.structure import Structure, paper_building
+from dobc_mj.control.base import Controller
+from dobc_mj.model.disturbance import Exosystem, paper_exosystem
+from dobc_mj.model.ground_motion import DEFAULT_RECORD, G, GroundMotion, load_record
+from dobc_mj.physics.mjcf import scene_xml
+from dobc_mj.physics.simulation import DEFAULT_TIMESTEP, ShearFrameSim
+from dobc_mj.model.structure import Structure, paper_building
 
 __all__ = [
     "ShearFrameEnv",
@@ -71,7 +70,7 @@ class ShearFrameEnv(gymnasium.Env):
 
     The equation of motion is (1) of the paper, in coordinates relative to the ground:
     M d̈ + C ḋ + K d = U + ω0 − M·1·ẍg. MuJoCo integrates it (RK4, default 1 ms) through
-    :class:`dobc_mj.simulation.ShearFrameSim`; every env step runs ``control_period / timestep`` physics
+    :class:`dobc_mj.physics.simulation.ShearFrameSim`; every env step runs ``control_period / timestep`` physics
     steps with the ground acceleration linear between physics steps.
 
     ## Action Space
@@ -490,7 +489,7 @@ class ShearFrameEnv(gymnasium.Env):
 
     def _step_compiled(self, kern, a):
         """:meth:`step` with the physics, the state read-back and the reward terms in one compiled call
-        (:meth:`dobc_mj.fast.SimKernel.env_step`): the same numbers, bitwise."""
+        (:meth:`dobc_mj.physics.kernels.SimKernel.env_step`): the same numbers, bitwise."""
         n, sim = self.n, self.sim
         out = np.empty(6 * n + 4)
         par = self._kernel_par

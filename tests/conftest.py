@@ -8,14 +8,14 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 @pytest.fixture(scope="session")
 def paper():
-    from dobc_mj.structure import paper_building
+    from dobc_mj.model.structure import paper_building
 
     return paper_building()
 
 
 @pytest.fixture(scope="session")
 def elcentro():
-    from dobc_mj.ground_motion import load_record
+    from dobc_mj.model.ground_motion import load_record
 
     return load_record("elcentro")
 

@@ -2,7 +2,7 @@
 
 The plant here is this file's own exact discretisation of eq. (3) (Van Loan: ZOH control, FOH excitation, the
 exosystem in the state), checked against scipy.signal.lsim, so the controllers are tested independently of
-the MuJoCo simulation and of dobc_mj.reference.
+the MuJoCo simulation and of dobc_mj.physics.reference.
 """
 
 import types
@@ -12,8 +12,8 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from dobc_mj.ground_motion import record_path
-from dobc_mj.baselines import (
+from dobc_mj.model.ground_motion import record_path
+from dobc_mj.control.baselines import (
     DEFAULT_LQR_R,
     DOBCLQRController,
     G,
@@ -24,8 +24,8 @@ from dobc_mj.baselines import (
     design_lqr,
     hinf_norm,
 )
-from dobc_mj.control import Uncontrolled
-from dobc_mj.disturbance import PAPER_V, PAPER_W
+from dobc_mj.control.base import Uncontrolled
+from dobc_mj.model.disturbance import PAPER_V, PAPER_W
 
 ELCENTRO = str(record_path("elcentro"))  # the shipped copy, header kept
 DT = 1e-3  # control period and integration step, s
@@ -99,7 +99,7 @@ class ExactPlant:
 
 @pytest.fixture(scope="module")
 def building():
-    from dobc_mj.structure import paper_building
+    from dobc_mj.model.structure import paper_building
 
     return paper_building()
 
@@ -205,7 +205,7 @@ def test_hinf_norm_of_a_known_oscillator():
     norm, w_peak = hinf_norm(A, np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]))
     assert norm == pytest.approx(1 / (2 * zeta * np.sqrt(1 - zeta**2) * wn**2), rel=1e-7)
     assert w_peak == pytest.approx(wn * np.sqrt(1 - 2 * zeta**2), rel=1e-4)
-    # Not Hurwitz: the H-inf norm is infinite (the shared dobc_mj.systems.hinf_norm says so, never a finite guess).
+    # Not Hurwitz: the H-inf norm is infinite (the shared dobc_mj.control.systems.hinf_norm says so, never a finite guess).
     assert hinf_norm(-A, np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]))[0] == np.inf
 
 
@@ -349,7 +349,7 @@ def test_dobc_lqr_first_call_starts_the_observer(building):
 
 
 def test_dobc_lqr_defaults_to_the_paper_observer_design(building):
-    from dobc_mj.observer_design import paper_observer_design
+    from dobc_mj.control.observer_design import paper_observer_design
 
     design = paper_observer_design()
     ctrl = DOBCLQRController(building)

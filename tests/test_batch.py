@@ -1,17 +1,17 @@
-"""Fast paths (dobc_mj.fast): the batched sweep equals the per-episode runs, and the compiled kernels compute
+"""Fast paths (dobc_mj.physics.kernels): the batched sweep equals the per-episode runs, and the compiled kernels compute
 what the Python paths compute (physics bitwise, controls to round-off), divergences included."""
 
 import gymnasium
 import numpy as np
 import pytest
 
-import envs  # noqa: F401  (registers the id)
-from dobc_mj import fast
-from dobc_mj.controllers import make_controller
-from dobc_mj.disturbance import paper_exosystem
-from dobc_mj.simulation import ShearFrameSim
-from dobc_mj.tsmc import TSMCController
-from envs.shear_frame_v0 import run_episode
+import dobc_mj.envs  # noqa: F401  (registers the env ids)
+from dobc_mj.physics import kernels as fast
+from dobc_mj.control.registry import make_controller
+from dobc_mj.model.disturbance import paper_exosystem
+from dobc_mj.physics.simulation import ShearFrameSim
+from dobc_mj.control.tsmc import TSMCController
+from dobc_mj.envs.shear_frame_v0 import run_episode
 
 needs_jit = pytest.mark.skipif(not fast.available(), reason="compiled kernels not available (numba missing)")
 
@@ -84,7 +84,7 @@ def test_batch_rejects_bad_input(paper, ground):
     ctrl = make_controller("dobc-tsmc", paper)
     with pytest.raises(ValueError, match="at least one plant"):
         fast.run_batch([], ground, ctrl)
-    from dobc_mj.structure import shear_building
+    from dobc_mj.model.structure import shear_building
 
     with pytest.raises(ValueError, match="4 storeys"):
         fast.run_batch([paper, shear_building([1e6] * 3, [1e9] * 3, [1e6] * 3)], ground, ctrl)

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from dobc_mj.controllers import CONTROLLER_NAMES, make_controller
-from dobc_mj.disturbance import paper_exosystem
-from dobc_mj.reference import simulate_reference
-from dobc_mj.simulation import ShearFrameSim
-from dobc_mj.validate import relative_rms_error
+from dobc_mj.control.registry import controller_names, make_controller
+from dobc_mj.model.disturbance import paper_exosystem
+from dobc_mj.physics.reference import simulate_reference
+from dobc_mj.physics.simulation import ShearFrameSim
+from dobc_mj.physics.validate import relative_rms_error
 
 
 def test_dobc_tsmc_mujoco_equals_exact_reference(paper, elcentro):
@@ -26,7 +26,7 @@ def test_dobc_tsmc_mujoco_equals_exact_reference(paper, elcentro):
     assert np.max(np.abs(res.d[:, 3])) < 0.2 * np.max(np.abs(unc.d[:, 3]))
 
 
-@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+@pytest.mark.parametrize("name", controller_names())
 def test_every_controller_is_stable_on_the_nominal_plant(paper, elcentro, name):
     sim = ShearFrameSim(paper)
     motion = elcentro.truncated(6.0)
@@ -59,9 +59,9 @@ def test_dobc_tsmc_through_the_env_reproduces_the_paper_job(paper, elcentro):
     """The env, driven by the same controller, gives the numbers `dobc-mj paper` reports for the same case."""
     import gymnasium
 
-    import envs  # noqa: F401
-    from envs.shear_frame_v0 import run_episode
-    from dobc_mj.paper import PaperConfig, _metrics_row, PaperCase
+    import dobc_mj.envs  # noqa: F401  (registers the env ids)
+    from dobc_mj.envs.shear_frame_v0 import run_episode
+    from dobc_mj.jobs.paper import PaperConfig, _metrics_row, PaperCase
 
     motion = elcentro.truncated(4.0)
     for factor, which in ((0.0, "MCK"), (0.5, "KC")):

@@ -1,18 +1,18 @@
 """``dobc-mj compare``: the suite end to end on short episodes, its files, divergences and the CLI."""
 
-import argparse
 import csv
 import json
 import math
 
 import pytest
 
-from dobc_mj.compare import (
+from dobc_mj.cli import build_parser
+from dobc_mj.viz.figures import save_compare_figure
+from dobc_mj.evaluation.compare import (
     CRITERIA,
     PERTURBATION_PRESETS,
     ROW_FIELDS,
     Perturbation,
-    add_compare_parser,
     divergence_counts,
     parse_perturbation,
     run_suite,
@@ -26,9 +26,7 @@ CONTROLLERS = ("uncontrolled", "lqr")
 
 
 def _parse(argv):
-    parser = argparse.ArgumentParser(prog="dobc-mj")
-    add_compare_parser(parser.add_subparsers(dest="command"))
-    return parser.parse_args(["compare", *argv])
+    return build_parser().parse_args(["compare", *argv])
 
 
 def _read_csv(path):
@@ -106,7 +104,7 @@ def test_suite_rows(parallel_rows):
 
 
 def test_outputs_match_rows(parallel_rows, tmp_path):
-    paths = write_outputs(parallel_rows, tmp_path / "out")
+    paths = write_outputs(parallel_rows, tmp_path / "out", figure=save_compare_figure)
     for kind in ("markdown", "csv", "figure"):
         assert paths[kind].is_file() and paths[kind].stat().st_size > 0, kind
     assert paths["figure"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

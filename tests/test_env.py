@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import envs  # noqa: F401  (registers the id)
-from dobc_mj.baselines import LQRController
-from dobc_mj.control import Uncontrolled
-from dobc_mj.disturbance import paper_exosystem
-from dobc_mj.ground_motion import G, load_record
-from dobc_mj.simulation import ShearFrameSim
-from envs.shear_frame_v0 import DEFAULT_FORCE_RATIO, ShearFrameEnv, run_episode
+import dobc_mj.envs  # noqa: F401  (registers the env ids)
+from dobc_mj.control.baselines import LQRController
+from dobc_mj.control.base import Uncontrolled
+from dobc_mj.model.disturbance import paper_exosystem
+from dobc_mj.model.ground_motion import G, load_record
+from dobc_mj.physics.simulation import ShearFrameSim
+from dobc_mj.envs.shear_frame_v0 import DEFAULT_FORCE_RATIO, ShearFrameEnv, run_episode
 
 ENV_ID = "dobc_mj/ShearFrame-v0"
 pytestmark = pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value")

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dobc_mj.ground_motion import (
+from dobc_mj.model.ground_motion import (
     DT_RTOL,
     G,
     RECORDS,
@@ -26,7 +26,7 @@ from dobc_mj.ground_motion import (
     record_path,
 )
 
-RECORD_DIR = importlib.resources.files("dobc_mj") / "records"
+RECORD_DIR = importlib.resources.files("dobc_mj.model") / "records"
 FAST = settings(max_examples=40, deadline=None, database=None)
 
 

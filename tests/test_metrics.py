@@ -5,10 +5,10 @@ import types
 import numpy as np
 import pytest
 
-from dobc_mj.baselines import LQRController
-from dobc_mj.disturbance import paper_exosystem
-from dobc_mj.ground_motion import G
-from dobc_mj.metrics import (
+from dobc_mj.control.baselines import LQRController
+from dobc_mj.model.disturbance import paper_exosystem
+from dobc_mj.model.ground_motion import G
+from dobc_mj.evaluation.metrics import (
     CRITERIA,
     BenchmarkCriteria,
     benchmark_criteria,
@@ -17,7 +17,7 @@ from dobc_mj.metrics import (
     response_reductions,
     rms,
 )
-from dobc_mj.simulation import Divergence, ShearFrameSim
+from dobc_mj.physics.simulation import Divergence, ShearFrameSim
 
 
 def hand_run(k=1.0, divergence=None):

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from dobc_mj.mjcf import building_xml, paper_mjcf_path, paper_scene_path, scene_xml, write_paper_files
-from dobc_mj.simulation import model_matrices
-from dobc_mj.structure import Structure, shear_building
+from dobc_mj.physics.mjcf import building_xml, paper_mjcf_path, paper_scene_path, scene_xml, write_paper_files
+from dobc_mj.physics.simulation import model_matrices
+from dobc_mj.model.structure import Structure, shear_building
 
 
 def rel(a, b):
@@ -18,7 +18,7 @@ def test_checked_in_files_are_the_generator_output(paper, tmp_path):
     written = write_paper_files(tmp_path)
     for f in written:
         shipped = paper_mjcf_path().parent / f.name
-        assert shipped.read_text() == f.read_text(), f"{shipped} differs from the generator: run python -m dobc_mj.mjcf mjcf"
+        assert shipped.read_text() == f.read_text(), f"{shipped} differs from the generator: run python -m dobc_mj.physics.mjcf mjcf"
 
 
 def test_paper_model_matrices_exact(paper):

@@ -9,11 +9,11 @@ import pytest
 import scipy.integrate
 import scipy.linalg
 
-from dobc_mj.ground_motion import record_path
-from dobc_mj.disturbance import PAPER_V, PAPER_W
-from dobc_mj.observer import DisturbanceObserver, observer_error_matrices
-from dobc_mj.observer_design import design_observer_gain, hinf_norm, paper_observer_design
-from dobc_mj.structure import paper_building
+from dobc_mj.model.ground_motion import record_path
+from dobc_mj.model.disturbance import PAPER_V, PAPER_W
+from dobc_mj.control.observer import DisturbanceObserver, observer_error_matrices
+from dobc_mj.control.observer_design import design_observer_gain, hinf_norm, paper_observer_design
+from dobc_mj.model.structure import paper_building
 
 ELCENTRO = Path(str(record_path("elcentro")))  # the shipped copy, header kept
 G0 = 9.80665

@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 
 import control
 import numpy as np
+
+from dobc_mj.cli import build_parser
 import pytest
 import scipy.linalg
 
-from dobc_mj.disturbance import PAPER_V, PAPER_W
-from dobc_mj.observer_design import (
+from dobc_mj.model.disturbance import PAPER_V, PAPER_W
+from dobc_mj.control.observer_design import (
     INTERPRETATIONS,
     PAPER_L,
     PAPER_P,
@@ -21,7 +22,6 @@ from dobc_mj.observer_design import (
     SolverUnavailableError,
     ThetaError,
     UnobservableError,
-    add_design_observer_parser,
     check_observable,
     compare_designs,
     design_observer_gain,
@@ -29,7 +29,7 @@ from dobc_mj.observer_design import (
     paper_observer_design,
     verify_observer,
 )
-from dobc_mj.structure import paper_building
+from dobc_mj.model.structure import paper_building
 
 STRUCT = paper_building()
 A, B = STRUCT.state_space()
@@ -240,9 +240,7 @@ def test_missing_solver_and_bad_options_raise():
 
 # ---------------------------------------------------------------------------------------------- CLI
 def _cli(argv):
-    ap = argparse.ArgumentParser()
-    add_design_observer_parser(ap.add_subparsers())
-    args = ap.parse_args(argv)
+    args = build_parser().parse_args(argv)
     return args.func(args)
 
 

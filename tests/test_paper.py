@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from dobc_mj.cli import main
-from dobc_mj.controllers import make_controller
-from dobc_mj.disturbance import paper_exosystem
-from dobc_mj.ground_motion import load_record
-from dobc_mj.simulation import ShearFrameSim
+from dobc_mj.control.registry import make_controller
+from dobc_mj.model.disturbance import paper_exosystem
+from dobc_mj.model.ground_motion import load_record
+from dobc_mj.physics.simulation import ShearFrameSim
 
 
 @pytest.fixture(scope="module")

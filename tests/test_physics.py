@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from dobc_mj.control import Controller, Uncontrolled
-from dobc_mj.disturbance import paper_exosystem
-from dobc_mj.reference import simulate_reference
-from dobc_mj.simulation import ShearFrameSim
-from dobc_mj.validate import relative_rms_error
+from dobc_mj.control.base import Controller, Uncontrolled
+from dobc_mj.model.disturbance import paper_exosystem
+from dobc_mj.physics.reference import simulate_reference
+from dobc_mj.physics.simulation import ShearFrameSim
+from dobc_mj.physics.validate import relative_rms_error
 
 
 @pytest.fixture(scope="module")
@@ -113,7 +113,7 @@ def test_divergence_limit_is_detected(paper, elcentro):
 
 
 def test_bad_ground_input():
-    from dobc_mj.structure import paper_building
+    from dobc_mj.model.structure import paper_building
 
     sim = ShearFrameSim(paper_building())
     with pytest.raises(ValueError, match="non-finite sample at index 2"):

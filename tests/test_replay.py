@@ -1,19 +1,20 @@
 """Rerun replays: written to .rrd, read back with rerun's own reader, and compared with the simulation."""
 
-import argparse
 import os
 import subprocess
 import sys
 
 import numpy as np
+
+from dobc_mj.cli import build_parser
 import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from dobc_mj import replay
-from dobc_mj.control import Controller
-from dobc_mj.disturbance import paper_exosystem
-from dobc_mj.simulation import ShearFrameSim
+from dobc_mj.viz import replay
+from dobc_mj.control.base import Controller
+from dobc_mj.model.disturbance import paper_exosystem
+from dobc_mj.physics.simulation import ShearFrameSim
 
 
 class _Proportional(Controller):
@@ -270,9 +271,7 @@ def test_full_el_centro_file_is_small(paper, elcentro, tmp_path):
 
 
 def test_cli_replay_writes_a_file(tmp_path, capsys):
-    parser = argparse.ArgumentParser()
-    sub = parser.add_subparsers()
-    replay.add_replay_parser(sub)
+    parser = build_parser()
     out = tmp_path / "cli.rrd"
     args = parser.parse_args(["replay", "--duration", "2", "-o", str(out)])
     assert args.func(args) == 0
@@ -288,19 +287,17 @@ def test_cli_replay_writes_a_file(tmp_path, capsys):
 
 def test_cli_default_output_is_relative_to_cwd(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    parser = argparse.ArgumentParser()
-    replay.add_replay_parser(parser.add_subparsers())
+    parser = build_parser()
     args = parser.parse_args(["replay", "--duration", "0.5", "--series-rate", "50"])
     assert args.func(args) == 0
     assert (tmp_path / "recordings" / "dobc-tsmc_elcentro.rrd").is_file()  # the paper's controller by default
 
 
 def test_cli_with_a_project_controller(tmp_path, capsys):
-    from dobc_mj.controllers import CONTROLLER_NAMES
+    from dobc_mj.control.registry import controller_names
 
-    assert "dobc-lqr" in CONTROLLER_NAMES
-    parser = argparse.ArgumentParser()
-    replay.add_replay_parser(parser.add_subparsers())
+    assert "dobc-lqr" in controller_names()
+    parser = build_parser()
     out = tmp_path / "ctrl.rrd"
     args = parser.parse_args(["replay", "--controller", "dobc-lqr", "--duration", "1", "-o", str(out)])
     assert args.func(args) == 0
@@ -316,7 +313,7 @@ def test_cli_with_a_project_controller(tmp_path, capsys):
 def test_gym_wrapper_records_each_episode(paper, elcentro, tmp_path):
     import gymnasium
 
-    from envs.shear_frame_v0 import run_episode
+    from dobc_mj.envs.shear_frame_v0 import run_episode
 
     env = gymnasium.make("dobc_mj/ShearFrame-v0", duration=2.0, disturbance=True)
     controller = _Proportional(paper.K)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from dobc_mj.structure import Structure, shear_building
+from dobc_mj.model.structure import Structure, shear_building
 
 
 def test_paper_matrices_are_the_printed_ones(paper):

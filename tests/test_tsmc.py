@@ -1,4 +1,4 @@
-"""TSMC of Theorem 2 (dobc_mj.tsmc) against closed-form behaviour."""
+"""TSMC of Theorem 2 (dobc_mj.control.tsmc) against closed-form behaviour."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from dobc_mj.disturbance import paper_exosystem
-from dobc_mj.structure import Structure, paper_building
-from dobc_mj.tsmc import (
+from dobc_mj.model.disturbance import paper_exosystem
+from dobc_mj.model.structure import Structure, paper_building
+from dobc_mj.control.tsmc import (
     TSMCController,
     TSMCGains,
     delta_bounds,
@@ -337,13 +337,13 @@ def _run(ctl, structure, z0, dt, steps, exo=None):
 
 @pytest.fixture(scope="module")
 def design():
-    from dobc_mj.observer_design import paper_observer_design
+    from dobc_mj.control.observer_design import paper_observer_design
 
     return paper_observer_design()
 
 
 def test_controller_names_and_errors(paper, design):
-    from dobc_mj.observer import DisturbanceObserver
+    from dobc_mj.control.observer import DisturbanceObserver
 
     assert TSMCController(paper).name == "TSMC"
     assert TSMCController(paper, observer_design=design).name == "DOBC+TSMC"
@@ -387,7 +387,7 @@ def test_controller_matches_the_law(paper, rng, g):
 
 def test_observer_is_advanced_with_the_held_force(paper, design):
     """reset(x0) on the first call, then update(x_k, U_{k−1}) before each law evaluation."""
-    from dobc_mj.observer import DisturbanceObserver
+    from dobc_mj.control.observer import DisturbanceObserver
 
     dt, steps = 1e-3, 300
     exo = paper_exosystem()
@@ -408,7 +408,7 @@ def test_observer_is_advanced_with_the_held_force(paper, design):
 
 
 def test_notify_applied_feeds_the_observer(paper, design):
-    from dobc_mj.observer import DisturbanceObserver
+    from dobc_mj.control.observer import DisturbanceObserver
 
     ctl = TSMCController(paper, observer_design=design)
     ctl.reset(1e-3)

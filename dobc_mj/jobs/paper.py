@@ -23,14 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
-from . import library_versions
-from .disturbance import DEFAULT_XI0, paper_exosystem
-from .ground_motion import load_record
-from .metrics import benchmark_criteria, response_metrics
-from .simulation import ShearFrameSim, SimResult
-from .structure import Structure, paper_building
+from dobc_mj import library_versions
+from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
+from dobc_mj.model.ground_motion import load_record
+from dobc_mj.evaluation.metrics import benchmark_criteria, response_metrics
+from dobc_mj.physics.simulation import ShearFrameSim, SimResult
+from dobc_mj.model.structure import Structure, paper_building
+from dobc_mj.model.units import G
+from dobc_mj.viz.figures import paper_figures, save_figure
 
-__all__ = ["PaperConfig", "PaperCase", "run_paper", "add_paper_parser", "CLAIM_THRESHOLDS"]
+__all__ = ["PaperConfig", "PaperCase", "run_paper", "CLAIM_THRESHOLDS"]
 
 #: What the report counts as the paper's qualitative words, made measurable (documented in the report).
 CLAIM_THRESHOLDS = {
@@ -117,7 +119,7 @@ def _cases(config: PaperConfig) -> list[tuple[str, str, float, str]]:
 
 
 def _simulate(config: PaperConfig, progress: bool) -> tuple[list[PaperCase], object, object]:
-    from .controllers import make_controller, make_observer_design
+    from dobc_mj.control.registry import make_controller, make_observer_design
 
     nominal = paper_building()
     motion = load_record(config.record)
@@ -148,7 +150,7 @@ def _simulate(config: PaperConfig, progress: bool) -> tuple[list[PaperCase], obj
 
 def _robustness_map(config: PaperConfig, cases: list[PaperCase], motion, progress: bool) -> list[dict]:
     """Stability and peak response of DOBC+TSMC over perturbation factors × readings (controlled runs only)."""
-    from .controllers import make_controller
+    from dobc_mj.control.registry import make_controller
 
     nominal = paper_building()
     exo = paper_exosystem(np.asarray(config.xi0, float))
@@ -207,7 +209,7 @@ def _chattering_fraction(U: np.ndarray, dt: float, cutoff_hz: float) -> float:
 
 def _theorem2(case: PaperCase, design, motion) -> dict:
     """Theorem 2 along the nominal controlled trajectory: Δ (16), region (15), entry time, bound T (17)."""
-    from .tsmc import TSMCGains, delta_bounds, region_bounds, settling_time_bound
+    from dobc_mj.control.tsmc import TSMCGains, delta_bounds, region_bounds, settling_time_bound
 
     gains = TSMCGains()
     res = case.controlled
@@ -391,117 +393,6 @@ def _pct(x) -> str:
     return "n/a" if x is None else f"{100 * x:.2f} %"
 
 
-# ------------------------------------------------------------------------------------------- figures
-def _figures(folder: Path, cases: list[PaperCase], th2: dict, config: PaperConfig) -> dict[str, str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    by_key = {c.key: c for c in cases}
-    nom = by_key["nominal"]
-    files = {}
-
-    def save(fig, name):
-        path = folder / name
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        files[name.removesuffix(".png")] = name
-
-    def disp(ax, case, i, title):
-        ax.plot(case.uncontrolled.t, case.uncontrolled.d[:, i] * 100, color="0.6", lw=0.8, label="uncontrolled")
-        ax.plot(case.controlled.t, case.controlled.d[:, i] * 100, color="C3", lw=0.9, label="DOBC+TSMC")
-        if case.controlled.diverged:
-            ax.axvline(case.controlled.divergence.time, color="k", ls=":", lw=1)
-            ax.text(case.controlled.divergence.time, 0, " diverged", fontsize=8, va="bottom")
-            lim = 1.3 * np.max(np.abs(case.uncontrolled.d[:, i])) * 100
-            ax.set_ylim(-lim, lim)
-        ax.set_title(title, fontsize=9)
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel(f"d{i + 1} (cm)")
-        ax.grid(alpha=0.3)
-
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
-    disp(axes[0], nom, 3, "(a) storey 4, nominal plant")
-    disp(axes[1], nom, 0, "(b) storey 1, nominal plant")
-    axes[0].legend(fontsize=8)
-    save(fig, "fig1_displacement_nominal.png")
-
-    for fig_no, f in ((2, min(config.factors)), (3, max(config.factors))):
-        sub = [c for c in cases if c.factor == f]
-        if not sub:
-            continue
-        fig, axes = plt.subplots(2, len(sub), figsize=(4 * len(sub), 5.5), squeeze=False)
-        for j, c in enumerate(sub):
-            disp(axes[0, j], c, 3, f"storey 4, {c.label}")
-            disp(axes[1, j], c, 0, f"storey 1, {c.label}")
-        axes[0, 0].legend(fontsize=8)
-        save(fig, f"fig{fig_no}_displacement_{'minus' if f < 0 else 'plus'}{abs(f):.0%}.png".replace("%", "pct"))
-
-    res = nom.controlled
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
-    e = res.omega0 - res.diagnostics["omega0_hat"]
-    for i in range(e.shape[1]):
-        axes[0].plot(res.t, e[:, i] / 1e3, lw=0.8, label=f"storey {i + 1}")
-        axes[1].plot(res.t, res.omega0[:, i] / 1e3, lw=0.8, color=f"C{i}")
-        axes[1].plot(res.t, res.diagnostics["omega0_hat"][:, i] / 1e3, lw=0.8, ls="--", color=f"C{i}")
-    axes[0].set_ylabel("ω0 − ω̂0 (kN)")
-    axes[0].set_title("(a) estimation error of the disturbance observer", fontsize=9)
-    axes[0].legend(fontsize=8, ncol=4)
-    axes[1].set_ylabel("ω0 (solid), ω̂0 (dashed) (kN)")
-    axes[1].set_xlabel("t (s)")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    save(fig, "fig4a_observer_error.png")
-
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    s = res.diagnostics["s"]
-    for i in range(s.shape[1]):
-        ax.plot(res.t, s[:, i], lw=0.8, label=f"s{i + 1}")
-    ax.plot(res.t, np.linalg.norm(s, axis=1), color="k", lw=1, label="‖s‖")
-    ax.axhline(th2["Delta"], color="k", ls=":", lw=1, label=f"Δ = {th2['Delta']:.3g}")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("s (m)")
-    ax.set_title(r"(b) sliding variables $s = d + \beta\,\mathrm{sig}(\dot d)^\gamma$ (12)", fontsize=9)
-    ax.legend(fontsize=8, ncol=6)
-    ax.grid(alpha=0.3)
-    save(fig, "fig4b_sliding_variable.png")
-
-    fig, axes = plt.subplots(1, 2, figsize=(9, 4))
-    for ax, i in zip(axes, (3, 0)):
-        ax.plot(nom.uncontrolled.d[:, i] * 100, nom.uncontrolled.d_dot[:, i], color="0.7", lw=0.5, label="uncontrolled")
-        ax.plot(res.d[:, i] * 100, res.d_dot[:, i], color="C3", lw=0.7, label="DOBC+TSMC")
-        dm, vm = th2["region_d_m"][i] * 100, th2["region_d_dot_mps"][i]
-        ax.add_patch(matplotlib.patches.Rectangle((-dm, -vm), 2 * dm, 2 * vm, fill=False, ls=":", lw=1, label="region (15)"))
-        xl = 1.2 * np.max(np.abs(nom.uncontrolled.d[:, i])) * 100
-        yl = 1.2 * np.max(np.abs(nom.uncontrolled.d_dot[:, i]))
-        if dm > xl or vm > yl:  # keep the trajectories readable; say where the region is
-            ax.set_xlim(-xl, xl)
-            ax.set_ylim(-yl, yl)
-            ax.text(0.02, 0.02, f"region (15): |d| ≤ {dm:.0f} cm, |v| ≤ {vm:.2f} m/s\n(beyond the axes: it contains the whole trajectory)"
-                    if dm > xl and vm > yl else f"region (15): |d| ≤ {dm:.3g} cm, |v| ≤ {vm:.3g} m/s",
-                    transform=ax.transAxes, fontsize=7, va="bottom")
-        ax.set_xlabel(f"d{i + 1} (cm)")
-        ax.set_ylabel(rf"$\dot d_{i + 1}$ (m/s)")
-        ax.set_title(f"storey {i + 1}: phase-plane trajectory", fontsize=9)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, loc="upper right")
-    save(fig, "fig5_trajectory.png")
-
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    w = np.diag(paper_building().M) * 9.80665
-    for i in range(res.U.shape[1]):
-        ax.plot(res.t, res.U[:, i] / 1e6, lw=0.8, label=f"u{i + 1} (peak {np.max(np.abs(res.U[:, i])) / w[i]:.2f} m{i + 1}g)")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("U (MN)")
-    ax.set_title("control forces, nominal plant", fontsize=9)
-    ax.legend(fontsize=8, ncol=2)
-    ax.grid(alpha=0.3)
-    save(fig, "fig6_control_forces.png")
-    return files
-
-
 # ------------------------------------------------------------------------------------------- report
 def _report(summary: dict, figures: dict[str, str]) -> str:
     cfg = summary["config"]
@@ -631,7 +522,7 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
     obs = _observer_quality(nom.controlled)
     chat = _chattering_fraction(nom.controlled.U, config.control_period, CLAIM_THRESHOLDS["chattering_cutoff_hz"])
     allU = np.concatenate([c.controlled.U for c in cases])
-    ratios = [np.max(np.abs(c.controlled.U) / (np.diag(c.plant.M) * 9.80665)) for c in cases if not c.controlled.diverged]
+    ratios = [np.max(np.abs(c.controlled.U) / (np.diag(c.plant.M) * G)) for c in cases if not c.controlled.diverged]
     singular = {"samples": int(allU.size), "finite": bool(np.all(np.isfinite(allU))),
                 "max_U": float(np.max(np.abs(nom.controlled.U))), "max_U_ratio": float(max(ratios) if ratios else np.nan)}
     claims = _claims(cases, rows, th2, obs, chat, singular)
@@ -651,7 +542,10 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
         "versions": library_versions(),
         "command": " ".join(sys.argv),
     }
-    figures = _figures(folder, cases, th2, config)
+    figures = {}
+    for name, fig in paper_figures(cases, th2, config.factors).items():
+        save_figure(fig, folder / name)
+        figures[name.removesuffix(".png")] = name
     summary["figures"] = figures
     if config.replays and recordings is not None:
         summary["recordings"] = _replays(cases, Path(recordings))
@@ -662,7 +556,7 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
 
 
 def _replays(cases: list[PaperCase], folder: Path) -> list[str]:
-    from .replay import save_run
+    from dobc_mj.viz.replay import save_run
 
     folder.mkdir(parents=True, exist_ok=True)
     out = []
@@ -684,53 +578,3 @@ def _json_default(o):
 
 
 # ------------------------------------------------------------------------------------------- CLI
-def add_paper_parser(subparsers):
-    p = subparsers.add_parser(
-        "paper",
-        help="the main job: the paper's simulation section in MuJoCo, with figures, report and replays",
-        description="Uncontrolled and DOBC+TSMC runs of the paper's building under El Centro, nominal and with "
-        "the plant perturbed by -25 %% and +50 %% (M, C, K / K, C / M); writes figures equivalent to Fig. 1-5, "
-        "report.md (claim -> measured -> verdict), summary.json and Rerun replays.",
-    )
-    p.add_argument("--record", default="elcentro", metavar="NAME|PATH", help="ground motion (default elcentro)")
-    p.add_argument("--duration", type=float, default=None, help="only the first DURATION s of the record")
-    p.add_argument("--observer", choices=("paper", "lmi"), default="paper",
-                   help="observer gain: the paper's printed L (default) or our Theorem 1 design")
-    p.add_argument("--xi0", default=",".join(f"{x:g}" for x in DEFAULT_XI0), help="ξ(0), comma separated (default 1,1,1,1)")
-    p.add_argument("--control-period", type=float, default=1e-3, help="controller period in s (default 0.001)")
-    p.add_argument("--timestep", type=float, default=1e-3, help="physics step in s (default 0.001)")
-    p.add_argument("--force-limit", type=float, default=None, help="actuator saturation in N (default none)")
-    p.add_argument("-o", "--output", default="dobc-mj-output/paper", help="output folder (default dobc-mj-output/paper)")
-    p.add_argument("--recordings", default="recordings", help="folder for the .rrd replays (default recordings)")
-    p.add_argument("--no-replays", action="store_true", help="do not write Rerun replays")
-    p.add_argument("--no-sweep", action="store_true", help="skip the robustness map (extra perturbation factors)")
-    p.add_argument("--json", metavar="FILE", help="also copy summary.json to FILE")
-    p.set_defaults(func=_cmd_paper)
-    return p
-
-
-def _cmd_paper(args) -> int:
-    try:
-        xi0 = tuple(float(x) for x in args.xi0.split(","))
-    except ValueError:
-        raise ValueError(f"--xi0 must be comma-separated numbers, got {args.xi0!r}") from None
-    config = PaperConfig(record=args.record, duration=args.duration, timestep=args.timestep,
-                         control_period=args.control_period, observer=args.observer, xi0=xi0,
-                         force_limit=args.force_limit, replays=not args.no_replays,
-                         **({"sweep": ()} if args.no_sweep else {}))
-    out = Path(args.output)
-    print(f"dobc-mj paper: writing into {out.resolve()}")
-    summary = run_paper(config, out, recordings=args.recordings, progress=True)
-    print()
-    for c in summary["claims"]:
-        print(f"[{c['verdict']}] {c['claim']}\n    {c['measured']}")
-    print()
-    print(f"report:  {out / 'report.md'}")
-    print(f"summary: {out / 'summary.json'}")
-    print(f"figures: {', '.join(str(out / f) for f in summary['figures'].values())}")
-    for r in summary.get("recordings", []):
-        print(f"replay:  rerun {r}")
-    print(f"done in {summary['wall_time_s']:.1f} s")
-    if args.json:
-        Path(args.json).write_text((out / "summary.json").read_text())
-    return 0

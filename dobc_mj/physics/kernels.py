@@ -11,10 +11,10 @@ before every step, the controller's arithmetic in the same order. Physics and se
 those of the Python loop for the same controls; controls agree to round-off (a matrix-vector product is
 summed in another order than BLAS sums it, ~1e-16 relative).
 
-* :class:`SimKernel` — bound to one :class:`~dobc_mj.simulation.ShearFrameSim`: ``advance`` (one control
+* :class:`SimKernel` — bound to one :class:`~dobc_mj.physics.simulation.ShearFrameSim`: ``advance`` (one control
   period, what :meth:`ShearFrameSim.advance` does), ``env_step`` (the env's step with its rewards) and
-  ``run_tsmc`` (a whole DOBC+TSMC / TSMC episode, :class:`~dobc_mj.tsmc.TSMCController` with or without its
-  :class:`~dobc_mj.observer.DisturbanceObserver`).
+  ``run_tsmc`` (a whole DOBC+TSMC / TSMC episode, :class:`~dobc_mj.control.tsmc.TSMCController` with or without its
+  :class:`~dobc_mj.control.observer.DisturbanceObserver`).
 * :class:`BatchTSMC` and :func:`run_batch` — many perturbed plants in lockstep in ``mujoco.batch.Batch``
   with the DOBC+TSMC law and the observer evaluated over (nsim, n) arrays (numpy only, no numba needed).
 
@@ -400,7 +400,7 @@ def _csr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 # ------------------------------------------------------------------------------------------ one simulation
 class SimKernel:
-    """The compiled kernels bound to one :class:`~dobc_mj.simulation.ShearFrameSim` (its model and data).
+    """The compiled kernels bound to one :class:`~dobc_mj.physics.simulation.ShearFrameSim` (its model and data).
 
     Build with :meth:`for_sim`, which returns None when the kernels are not :func:`available`.
     """
@@ -454,10 +454,10 @@ class SimKernel:
     # ------------------------------------------------------------------ a TSMC episode
     @staticmethod
     def supports(controller) -> bool:
-        """True for a :class:`~dobc_mj.tsmc.TSMCController` (exact type) whose observer, if any, is a
-        :class:`~dobc_mj.observer.DisturbanceObserver` (exact type) — what :meth:`run_tsmc` inlines."""
-        from .observer import DisturbanceObserver
-        from .tsmc import TSMCController
+        """True for a :class:`~dobc_mj.control.tsmc.TSMCController` (exact type) whose observer, if any, is a
+        :class:`~dobc_mj.control.observer.DisturbanceObserver` (exact type) — what :meth:`run_tsmc` inlines."""
+        from dobc_mj.control.observer import DisturbanceObserver
+        from dobc_mj.control.tsmc import TSMCController
 
         if type(controller) is not TSMCController:
             return False
@@ -523,7 +523,7 @@ class SimKernel:
 class BatchTSMC:
     """The DOBC+TSMC law (14) and the observer update over (nsim, n) arrays: many episodes in lockstep.
 
-    Every simulation uses the same nominal controller (a :class:`~dobc_mj.tsmc.TSMCController`, reset for
+    Every simulation uses the same nominal controller (a :class:`~dobc_mj.control.tsmc.TSMCController`, reset for
     the control period); the operations are those of ``TSMCController.__call__`` and
     ``DisturbanceObserver.update``, elementwise on rows, so each row equals the scalar controller's output
     to round-off.
@@ -560,7 +560,7 @@ class BatchTSMC:
 
     def __call__(self, d: np.ndarray, d_dot: np.ndarray) -> np.ndarray:
         """U (nsim, n) N for the measured d, ḋ (nsim, n) at t_k (the observer first advanced to t_k)."""
-        from .tsmc import reaching_terms
+        from dobc_mj.control.tsmc import reaching_terms
 
         n = self.n
         x = np.concatenate((d, d_dot), axis=1)
@@ -628,7 +628,7 @@ def run_batch(plants, ground_acc, controller, *, exosystem=None, control_period=
     exosystem : Exosystem, optional
         ω0 applied to every plant.
     control_period, timestep, force_limit, divergence_limit
-        As for :class:`~dobc_mj.simulation.ShearFrameSim` and :meth:`ShearFrameSim.run`.
+        As for :class:`~dobc_mj.physics.simulation.ShearFrameSim` and :meth:`ShearFrameSim.run`.
     nthread : int
         Threads of the batch (0: all CPUs).
 
@@ -641,7 +641,7 @@ def run_batch(plants, ground_acc, controller, *, exosystem=None, control_period=
 
     import mujoco.batch
 
-    from .simulation import _MAX_FORCE, ShearFrameSim
+    from dobc_mj.physics.simulation import _MAX_FORCE, ShearFrameSim
 
     plants = list(plants)
     if not plants:

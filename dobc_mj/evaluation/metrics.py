@@ -1,6 +1,6 @@
 """Response metrics of one run and the ASCE structural-control benchmark criteria (numpy only).
 
-:func:`response_metrics` reduces a run (a :class:`~dobc_mj.simulation.SimResult` or any object with the same
+:func:`response_metrics` reduces a run (a :class:`~dobc_mj.physics.simulation.SimResult` or any object with the same
 arrays) to per-storey peaks and RMS values. :func:`benchmark_criteria` turns a controlled run and the
 uncontrolled run of the *same episode* (same plant, record, scale, duration and exogenous disturbance) into
 the dimensionless criteria of the ASCE benchmark problems (Spencer, Dyke & Deoskar 1998; Ohtori, Christenson,
@@ -32,7 +32,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .ground_motion import G
+from dobc_mj.model.units import G
 
 __all__ = [
     "G",

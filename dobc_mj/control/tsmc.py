@@ -6,7 +6,7 @@
     U0 = C ḋ + K d − M β⁻¹ γ⁻¹ sig(ḋ)^(2−γ),   U1 = −ω̂0,   U2 = −M (K1 s + K2 sig(s)^ρ)
 
 β, γ, K1, K2 are diagonal; here they are stored as their diagonals (n,), so β⁻¹γ⁻¹ = diag(1/(β_i γ_i)).
-M, C, K are always those of the *nominal* :class:`~dobc_mj.structure.Structure` given to the controller.
+M, C, K are always those of the *nominal* :class:`~dobc_mj.model.structure.Structure` given to the controller.
 
 What (14) really does
 ---------------------
@@ -33,8 +33,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .control import Controller
-from .structure import Structure
+from dobc_mj.control.base import Controller
+from dobc_mj.model.structure import Structure
 
 __all__ = [
     "sig",
@@ -248,7 +248,7 @@ def reaching_terms(d, v, law) -> tuple[np.ndarray, np.ndarray]:
 
     Elementwise on (n,) or (nsim, n) arrays; ``law`` carries the precomputed gain vectors (``_beta``,
     ``_gamma``, ``_gamma2`` = 2 − γ, ``_inv_bg`` = 1/(βγ), ``_K1``, ``_K2``, ``_rho``) of a
-    :class:`TSMCController` or of the batched law in :mod:`dobc_mj.fast`. The hot path of both: few temporaries.
+    :class:`TSMCController` or of the batched law in :mod:`dobc_mj.physics.kernels`. The hot path of both: few temporaries.
     """
     av = np.abs(v)
     s = np.copysign(av**law._gamma, v)
@@ -272,7 +272,7 @@ class TSMCController(Controller):
         Nominal model (M, C, K of (14); A, B of the observer when built from ``observer_design``).
     gains : TSMCGains
     observer : DisturbanceObserver, optional
-        A ready observer (:class:`dobc_mj.observer.DisturbanceObserver`); its ``dt`` must equal the control
+        A ready observer (:class:`dobc_mj.control.observer.DisturbanceObserver`); its ``dt`` must equal the control
         period given to :meth:`reset`.
     observer_design : object with ``A, B, W, V, L``, optional
         E.g. an ``ObserverDesign``: the observer is built at :meth:`reset` for the control period.
@@ -345,7 +345,7 @@ class TSMCController(Controller):
         if self.observer_design is not None:
             obs = self.observer
             if obs is None or obs.dt != self.dt:
-                from .observer import DisturbanceObserver
+                from dobc_mj.control.observer import DisturbanceObserver
 
                 kw = {} if self._observer_hold is None else {"hold": self._observer_hold}
                 self.observer = DisturbanceObserver.from_design(self.observer_design, self.dt, **kw)
@@ -402,7 +402,7 @@ class TSMCController(Controller):
 
     def _restore_last_call(self, x, s, w, U) -> None:
         """Set the state a call returning ``U`` for x = [d; ḋ] would leave (used by the compiled closed loop of
-        :mod:`dobc_mj.fast`, which inlines :meth:`__call__`; the observer is restored separately)."""
+        :mod:`dobc_mj.physics.kernels`, which inlines :meth:`__call__`; the observer is restored separately)."""
         self._started = True
         self._x, self._s, self._w, self._U, self._U_held = x, s, w, U, U
 

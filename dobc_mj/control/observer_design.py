@@ -29,18 +29,16 @@ that floor, and the design says so (``lam_at_margin``).
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
 
-from .disturbance import PAPER_V, PAPER_W
-from .observer import observer_error_matrices
-from .systems import hinf_norm
-from .structure import Structure, paper_building
+from dobc_mj.model.disturbance import PAPER_V, PAPER_W
+from dobc_mj.control.observer import observer_error_matrices
+from dobc_mj.control.systems import hinf_norm
+from dobc_mj.model.structure import Structure, paper_building
 
 __all__ = [
     "ObserverDesign",
@@ -53,7 +51,6 @@ __all__ = [
     "compare_designs",
     "hinf_norm",
     "check_observable",
-    "add_design_observer_parser",
     "INTERPRETATIONS",
     "PAPER_THETA",
     "PAPER_P",
@@ -97,7 +94,7 @@ PAPER_L = np.hstack(
 for _a in (PAPER_THETA, PAPER_P, PAPER_L):
     _a.setflags(write=False)
 
-_DEFAULT_MARGIN = 1e-6  # ≫ Clarabel's 1e-8 tolerances, ≪ the O(0.1..10) entries of the scaled problem
+DEFAULT_MARGIN = 1e-6  # ≫ Clarabel's 1e-8 tolerances, ≪ the O(0.1..10) entries of the scaled problem
 _AT_MARGIN_RTOL = 1e-2
 
 
@@ -513,7 +510,7 @@ def verify_observer(
     P : (q, q) array_like, optional
         Required with a bare L.
     structure : Structure, optional
-        Model of eq. (3) for a bare L. Default :func:`~dobc_mj.structure.paper_building`.
+        Model of eq. (3) for a bare L. Default :func:`~dobc_mj.model.structure.paper_building`.
     W, V : array_like, optional
         Exosystem for a bare L. Default the paper's.
     Theta : (q,) array_like, optional
@@ -569,7 +566,7 @@ def design_observer_gain(
     *,
     Theta=PAPER_THETA,
     interpretation: str = "sym",
-    margin: float = _DEFAULT_MARGIN,
+    margin: float = DEFAULT_MARGIN,
     margin_P: float | None = None,
     solver: str = "CLARABEL",
     require_observable: bool = True,
@@ -580,10 +577,10 @@ def design_observer_gain(
     Parameters
     ----------
     structure : Structure, optional
-        Nominal model of eq. (3). Default :func:`~dobc_mj.structure.paper_building`.
+        Nominal model of eq. (3). Default :func:`~dobc_mj.model.structure.paper_building`.
     W, V : array_like, optional
-        Exosystem ξ̇ = W ξ, ω0 = V ξ. Default the paper's :data:`~dobc_mj.disturbance.PAPER_W`,
-        :data:`~dobc_mj.disturbance.PAPER_V`.
+        Exosystem ξ̇ = W ξ, ω0 = V ξ. Default the paper's :data:`~dobc_mj.model.disturbance.PAPER_W`,
+        :data:`~dobc_mj.model.disturbance.PAPER_V`.
     Theta : (q,) array_like or (q, q) diagonal, 1/s
         Θ of (11). Default the paper's diag(8, 10, 8, 6).
     interpretation : {"sym", "scalar_min", "scalar_max"}
@@ -778,63 +775,6 @@ def compare_designs(ours: ObserverDesign, paper: ObserverDesign) -> DesignCompar
 
 
 # ---------------------------------------------------------------------------------------------- CLI
-def add_design_observer_parser(subparsers) -> argparse.ArgumentParser:
-    """Register the ``design-observer`` sub-command on an argparse ``subparsers`` object."""
-    p = subparsers.add_parser(
-        "design-observer",
-        help="solve Theorem 1 (LMIs (9)-(11)) for the observer gain L and verify it",
-        description=(
-            "Solve Theorem 1 for P, T and the smallest attenuation level lam (L = P^-1 T), verify the result "
-            "without the solver (poles, LMIs, H-inf norm) and compare it with the paper's printed P, L."
-        ),
-    )
-    p.add_argument(
-        "--theta",
-        default="8,10,8,6",
-        help="diagonal of Theta in (11), comma-separated, 1/s (default: the paper's 8,10,8,6)",
-    )
-    p.add_argument(
-        "--interpretation",
-        choices=INTERPRETATIONS,
-        default="sym",
-        help="reading of Theta*P in (11): sym = (Theta P + P Theta)/2 (default); scalar_min / scalar_max = "
-        "min/max(theta)*P, i.e. the half plane Re s < -theta/2",
-    )
-    p.add_argument("--margin", type=float, default=_DEFAULT_MARGIN, help="LMI margin eps (lam >= sqrt(eps))")
-    p.add_argument("--solver", default="CLARABEL", help="cvxpy SDP solver (default CLARABEL)")
-    p.add_argument("--json", metavar="FILE", help="also write both designs and the comparison to FILE as JSON")
-    p.set_defaults(func=_run_design_observer)
-    return p
-
-
-def _run_design_observer(args) -> int:
-    import sys
-
-    try:
-        theta = [float(t) for t in str(args.theta).split(",") if t.strip()]
-    except ValueError:
-        print(f"error: --theta must be comma-separated numbers, got {args.theta!r}", file=sys.stderr)
-        return 2
-    try:
-        ours = design_observer_gain(
-            Theta=theta, interpretation=args.interpretation, margin=args.margin, solver=args.solver
-        )
-    except (ObserverDesignError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    paper = paper_observer_design(interpretation=args.interpretation)
-    cmp_ = compare_designs(ours, paper)
-    print(ours.summary())
-    print()
-    print(paper.summary())
-    print()
-    print(cmp_.table())
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"ours": ours.to_dict(), "paper": paper.to_dict(), "comparison": cmp_.to_dict()}, fh, indent=2)
-    return 0 if ours.certificate.holds and paper.certificate.holds else 1
-
-
 # ------------------------------------------------------------------------------------------ helpers
 def _fmt_complex(z, digits: int = 4) -> str:
     z = complex(z)

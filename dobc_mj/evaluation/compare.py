@@ -1,10 +1,10 @@
 """``dobc-mj compare``: every controller scored on the same episodes with the ASCE benchmark criteria.
 
 An *episode* is (record, scale, perturbation): the plant is the paper building perturbed as asked, shaken by
-the scaled record, with the exogenous disturbance ω0 of :func:`dobc_mj.disturbance.paper_exosystem` applied
+the scaled record, with the exogenous disturbance ω0 of :func:`dobc_mj.model.disturbance.paper_exosystem` applied
 (unless turned off). Every controller runs every episode with its design on the **nominal** building, and
 each episode is also run uncontrolled: that run is the reference the criteria J1–J6, J13 are normalised by
-(:func:`dobc_mj.metrics.benchmark_criteria`). Episodes run in parallel processes; a task is a small picklable
+(:func:`dobc_mj.evaluation.metrics.benchmark_criteria`). Episodes run in parallel processes; a task is a small picklable
 :class:`EpisodeTask` and the worker builds the plant, the record and the controller (by name) itself.
 
 A run that diverges does not stop the suite: its row has ``status == "diverged"``, every J is ``inf`` and the
@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import functools
-import json
 import math
 import multiprocessing
 import os
@@ -29,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import CRITERIA, ResponseMetrics, benchmark_criteria, response_metrics
+from dobc_mj.evaluation.metrics import CRITERIA, ResponseMetrics, benchmark_criteria, response_metrics
 
 __all__ = [
     "DEFAULT_RECORDS",
@@ -45,7 +44,7 @@ __all__ = [
     "summarize",
     "format_table",
     "write_outputs",
-    "add_compare_parser",
+    "jsonable",
 ]
 
 #: The four classic far- and near-field records of the structural-control benchmarks.
@@ -84,7 +83,7 @@ class Perturbation:
         object.__setattr__(self, "factor", factor)
 
     def plant(self, nominal):
-        """The perturbed :class:`~dobc_mj.structure.Structure` (``nominal`` itself when factor = 0)."""
+        """The perturbed :class:`~dobc_mj.model.structure.Structure` (``nominal`` itself when factor = 0)."""
         return nominal if self.factor == 0 else nominal.perturbed(self.factor, self.which)
 
 
@@ -132,16 +131,19 @@ def parse_perturbation(spec) -> Perturbation:
 
 
 # ---------------------------------------------------------------------------------------------- controllers
-def _registry():
-    """(CONTROLLER_NAMES, make_controller) of :mod:`dobc_mj.controllers`."""
-    from .controllers import CONTROLLER_NAMES, make_controller
-
-    return tuple(CONTROLLER_NAMES), make_controller
-
-
 def controller_names() -> tuple[str, ...]:
-    """Names accepted by ``--controllers`` (``dobc_mj.controllers.CONTROLLER_NAMES``)."""
-    return _registry()[0]
+    """Names accepted by ``--controllers``: every controller of :mod:`dobc_mj.control.registry`."""
+    from dobc_mj.control.registry import controller_names as names
+
+    return names()
+
+
+def _install_controllers(factories: dict) -> None:
+    """Worker initialiser: the user's registrations of the parent process (spawned workers start clean)."""
+    from dobc_mj.control.registry import register_controller
+
+    for name, factory in factories.items():
+        register_controller(name, factory, replace=True)
 
 
 # ---------------------------------------------------------------------------------------------- episodes
@@ -154,7 +156,7 @@ class EpisodeTask:
     controller : str or None
         Controller name; None is the uncontrolled reference (stepped by ``mujoco.rollout``).
     record : str
-        Record name or path for :func:`dobc_mj.ground_motion.load_record`.
+        Record name or path for :func:`dobc_mj.model.ground_motion.load_record`.
     scale : float
         Factor applied to the record.
     perturbation : Perturbation
@@ -197,14 +199,14 @@ class EpisodeTask:
 
 @functools.lru_cache(maxsize=None)
 def _nominal():
-    from .structure import paper_building
+    from dobc_mj.model.structure import paper_building
 
     return paper_building()
 
 
 @functools.lru_cache(maxsize=16)
 def _motion(record: str, scale: float, duration: float | None):
-    from .ground_motion import load_record
+    from dobc_mj.model.ground_motion import load_record
 
     motion = load_record(record)
     if scale != 1.0:
@@ -217,19 +219,21 @@ def _motion(record: str, scale: float, duration: float | None):
 @functools.lru_cache(maxsize=None)
 def _controller(name: str):
     """One controller per name and process (designs such as H∞ solve an LMI); reset before every run."""
-    return _registry()[1](name, _nominal())
+    from dobc_mj.control.registry import make_controller
+
+    return make_controller(name, _nominal())
 
 
 def run_episode(task: EpisodeTask) -> dict:
-    """Simulate ``task`` and reduce it to :class:`~dobc_mj.metrics.ResponseMetrics` (runs in a worker).
+    """Simulate ``task`` and reduce it to :class:`~dobc_mj.evaluation.metrics.ResponseMetrics` (runs in a worker).
 
     Returns
     -------
     dict
         ``metrics`` (ResponseMetrics or None), ``wall_time`` (s, simulation only) and ``error`` (str or None).
     """
-    from .disturbance import paper_exosystem
-    from .simulation import ShearFrameSim
+    from dobc_mj.model.disturbance import paper_exosystem
+    from dobc_mj.physics.simulation import ShearFrameSim
 
     start = time.perf_counter()
     try:
@@ -258,7 +262,10 @@ def _execute(tasks: list[EpisodeTask], workers: int, progress: bool) -> dict:
             return results
         # spawn: workers start clean (no inherited threads or MuJoCo state) and import what they need.
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(order)), mp_context=ctx) as pool:
+        from dobc_mj.control.registry import registered_factories
+
+        with ProcessPoolExecutor(max_workers=min(workers, len(order)), mp_context=ctx,
+                                 initializer=_install_controllers, initargs=(registered_factories(),)) as pool:
             futures = {pool.submit(run_episode, task): task for task in order}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
@@ -334,7 +341,7 @@ def run_suite(
         Names of :func:`controller_names` (default all). ``"uncontrolled"`` is scored from the reference
         run itself (J1–J6 = 1, J11 = J13 = 0).
     records : sequence of str
-        Record names or paths (:func:`dobc_mj.ground_motion.load_record`).
+        Record names or paths (:func:`dobc_mj.model.ground_motion.load_record`).
     scales : sequence of float
         Factors applied to every record.
     perturbations : sequence
@@ -365,7 +372,7 @@ def run_suite(
         One row per controlled run with the keys :data:`ROW_FIELDS` (see the module docstring for
         ``status``). Order: controllers, records, scales, perturbations as given.
     """
-    names, _ = _registry()
+    names = controller_names()
     controllers = list(dict.fromkeys(names if controllers is None else controllers))
     if not controllers:
         raise ValueError("no controller to compare")
@@ -485,69 +492,19 @@ def _csv_value(v) -> str:
     return str(v)
 
 
-def _plot(rows: list[dict], path: Path) -> None:
-    """Grouped bars: one panel per criterion, controllers on x, one bar per record.
+def write_outputs(rows: list[dict], folder, figure=None) -> dict[str, Path]:
+    """Write ``compare.md`` (summary + table), ``compare.csv`` (every column) and, given ``figure``, ``compare.png``.
 
-    Bars show the first perturbation and scale of the suite (nominal by default); whiskers span all
-    perturbations and scales; a red × marks a controller/record with a diverged run.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import matplotlib.transforms as mtransforms
-
-    ctrls = list(dict.fromkeys(r["controller"] for r in rows))
-    recs = list(dict.fromkeys(r["record"] for r in rows))
-    base_pert, base_scale = rows[0]["perturbation"], rows[0]["scale"]
-    multi = len({(r["perturbation"], r["scale"]) for r in rows}) > 1
-    fig, axes = plt.subplots(2, 4, figsize=(17, 7.5), constrained_layout=True)
-    width = 0.8 / len(recs)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for ax, k in zip(axes.flat, CRITERIA):
-        trans = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
-        finite = []
-        for j, rec in enumerate(recs):
-            xs = np.arange(len(ctrls)) + (j - (len(recs) - 1) / 2) * width
-            for x, c in zip(xs, ctrls):
-                sel = [r for r in rows if r["controller"] == c and r["record"] == rec]
-                vals = [r[k] for r in sel if r["status"] == "ok"]
-                finite += vals
-                base = [r[k] for r in sel if r["perturbation"] == base_pert and r["scale"] == base_scale
-                        and r["status"] == "ok"]  # fmt: skip
-                if base:
-                    ax.bar(x, base[0], width, color=colors[j % len(colors)])
-                if multi and vals:
-                    ax.plot([x, x], [min(vals), max(vals)], color="k", lw=1)
-                if any(r["status"] == "diverged" for r in sel):
-                    ax.plot(x, 0.96, "x", color="red", ms=8, mew=2, transform=trans, clip_on=False)
-        pos = [v for v in finite if v > 0]
-        if pos and max(pos) / min(pos) > 50:
-            ax.set_yscale("log")
-        if k in CRITERIA[:6]:
-            ax.axhline(1.0, color="0.4", ls="--", lw=0.8)
-        ax.set_title(k)
-        ax.set_xticks(np.arange(len(ctrls)), ctrls, rotation=30, ha="right")
-        ax.grid(axis="y", alpha=0.3)
-    from matplotlib.patches import Patch
-
-    handles = [Patch(color=colors[j % len(colors)], label=rec) for j, rec in enumerate(recs)]
-    axes.flat[0].legend(handles=handles, fontsize=8)
-    note = f"bars: {base_pert}, scale {base_scale:g}"
-    if multi:
-        note += "; whiskers: range over perturbations and scales"
-    fig.suptitle(f"ASCE benchmark criteria (J < 1: response reduced vs uncontrolled). {note}; red x: diverged run")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def write_outputs(rows: list[dict], folder) -> dict[str, Path]:
-    """Write ``compare.md`` (summary + table), ``compare.csv`` (every column) and ``compare.png``.
+    Parameters
+    ----------
+    figure : callable, optional
+        ``figure(rows, path)`` draws the criteria figure (the CLI passes :func:`dobc_mj.viz.figures.save_compare_figure`;
+        the evaluation layer itself draws nothing).
 
     Returns
     -------
     dict
-        ``{"markdown": Path, "csv": Path, "figure": Path}``.
+        ``{"markdown": Path, "csv": Path, "figure": Path}`` (no ``"figure"`` without ``figure``).
     """
     if not rows:
         raise ValueError("write_outputs: no rows to write")
@@ -575,94 +532,23 @@ def write_outputs(rows: list[dict], folder) -> dict[str, Path]:
         w.writerow(ROW_FIELDS)
         for r in rows:
             w.writerow([_csv_value(r[k]) for k in ROW_FIELDS])
-    _plot(rows, paths["figure"])
+    if figure is not None:
+        figure(rows, paths["figure"])
+    else:
+        del paths["figure"]
     return paths
 
 
-def _jsonable(v):
+def jsonable(v):
     if isinstance(v, float) and not math.isfinite(v):
         return None  # JSON has no inf/NaN: the row's status says why
     if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
+        return {k: jsonable(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
+        return [jsonable(x) for x in v]
     if isinstance(v, Path):
         return str(v)
     return v
 
 
 # ---------------------------------------------------------------------------------------------- CLI
-def _csv_list(text: str, what: str) -> list[str]:
-    items = [s.strip() for s in text.split(",") if s.strip()]
-    if not items:
-        raise ValueError(f"--{what}: empty list")
-    return items
-
-
-def _cmd_compare(args) -> int:
-    names = controller_names()
-    ctrls = names if args.controllers.strip().lower() == "all" else _csv_list(args.controllers, "controllers")
-    pert_items = _csv_list(args.perturbations, "perturbations")
-    perts = []
-    for item in pert_items:
-        perts += list(PERTURBATION_PRESETS.values()) if item.lower() == "all" else [parse_perturbation(item)]
-    perts = list(dict.fromkeys(perts))
-    try:
-        scales = [float(s) for s in _csv_list(args.scales, "scales")]
-    except ValueError as exc:
-        raise ValueError(f"--scales must be a comma list of numbers, got {args.scales!r}") from exc
-    start = time.perf_counter()
-    rows = run_suite(ctrls, _csv_list(args.records, "records"), scales, perts, duration=args.duration,
-                     workers=args.workers, progress=not args.no_progress, disturbance=not args.no_disturbance,
-                     timestep=args.timestep, control_period=args.control_period,
-                     force_limit=args.force_limit)  # fmt: skip
-    elapsed = time.perf_counter() - start
-    paths = write_outputs(rows, args.output)
-    print(format_table(rows))
-    counts = divergence_counts(rows)
-    print(f"\n{len(rows)} runs in {elapsed:.1f} s; divergences: {', '.join(f'{c} {n}' for c, n in counts.items())}")
-    for kind, p in paths.items():
-        print(f"wrote {p}  ({kind})")
-    if args.json:
-        payload = {"rows": rows, "summary": summarize(rows), "divergences": counts,
-                   "files": {k: str(v) for k, v in paths.items()}, "elapsed_s": elapsed}  # fmt: skip
-        p = Path(args.json)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(_jsonable(payload), indent=2) + "\n")
-        print(f"wrote {p}  (json)")
-    errors = sum(r["status"] in ("error", "reference diverged") for r in rows)
-    return 1 if errors else 0
-
-
-def add_compare_parser(subparsers) -> None:
-    """Register the ``compare`` sub-command on an ``argparse`` sub-parsers object."""
-    names = controller_names()
-    p = subparsers.add_parser(
-        "compare",
-        help="score every controller on the same episodes with the ASCE benchmark criteria J1-J6, J11, J13",
-        description="Runs every (controller x record x scale x perturbation) episode and its uncontrolled "
-        "reference in parallel, then writes a Markdown and a CSV table and a PNG figure of the criteria. "
-        "Controllers always keep the nominal building; the plant is perturbed. Diverged runs get J = inf "
-        "and are counted per controller.",
-    )
-    p.add_argument("--controllers", default="all", metavar="LIST",
-                   help=f"comma list of {', '.join(names)} (default all)")
-    p.add_argument("--records", default=",".join(DEFAULT_RECORDS), metavar="LIST",
-                   help=f"comma list of record names or files (default {','.join(DEFAULT_RECORDS)})")
-    p.add_argument("--scales", default="1.0", metavar="LIST",
-                   help="comma list of record scale factors, e.g. 0.5,1.0,1.5")
-    presets = ", ".join(k.replace(" ", "").replace("%", "%%") for k in PERTURBATION_PRESETS)  # argparse escapes %
-    default = ",".join(x.label.replace(" ", "") for x in DEFAULT_PERTURBATIONS)
-    p.add_argument("--perturbations", default=default, metavar="LIST",
-                   help=f"comma list of presets ({presets}), 'all' for every preset, or any ±P%%MCK|KC|M "
-                   f"(default: {default.replace('%', '%%')})")
-    p.add_argument("--duration", type=float, default=None, help="use only the first DURATION s of each record")
-    p.add_argument("--workers", type=int, default=os.cpu_count(), help="worker processes (default: CPU count)")
-    p.add_argument("--no-disturbance", action="store_true", help="do not apply the exogenous disturbance ω0")
-    p.add_argument("--timestep", type=float, default=1e-3, help="physics step, s (default 0.001)")
-    p.add_argument("--control-period", type=float, default=None, help="control period, s (default: the physics step)")
-    p.add_argument("--force-limit", type=float, default=None, help="actuator saturation, N (default none)")
-    p.add_argument("-o", "--output", default=DEFAULT_OUTPUT, help=f"output folder (default {DEFAULT_OUTPUT})")
-    p.add_argument("--json", metavar="FILE", help="also write rows, summary and divergence counts as JSON")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_compare)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import mujoco
 
-from .ground_motion import GroundMotion, load_record
-from .mjcf import building_xml, paper_mjcf_path, scene_xml, paper_scene_path
-from .reference import simulate_reference
-from .simulation import DEFAULT_TIMESTEP, ShearFrameSim, model_matrices
-from .structure import Structure, paper_building
+from dobc_mj.model.ground_motion import GroundMotion, load_record
+from dobc_mj.physics.mjcf import building_xml, paper_mjcf_path, scene_xml, paper_scene_path
+from dobc_mj.physics.reference import simulate_reference
+from dobc_mj.physics.simulation import DEFAULT_TIMESTEP, ShearFrameSim, model_matrices
+from dobc_mj.model.structure import Structure, paper_building
 
 __all__ = ["validate", "relative_rms_error", "format_validation"]
 

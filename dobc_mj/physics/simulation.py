@@ -3,7 +3,7 @@
 This module and the Gymnasium env are the only code that touches ``MjData``. Everything is read and written
 through element names (``x_i``, ``u_i``, ``ground_drive``, ``acc_i``).
 
-Input discretisation (so that the error measured against :mod:`dobc_mj.reference` is the integrator's):
+Input discretisation (so that the error measured against :mod:`dobc_mj.physics.reference` is the integrator's):
 
 * ground acceleration — the activation of ``ground_drive`` equals a(t_k) at every physics step and its
   control is the slope (a(t_{k+1}) − a(t_k))/h, so RK4 sees the piecewise-linear record *exactly* at every
@@ -21,10 +21,10 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
-from .control import Controller
-from .disturbance import Exosystem
-from .mjcf import building_xml
-from .structure import Structure
+from dobc_mj.control.base import Controller
+from dobc_mj.model.disturbance import Exosystem
+from dobc_mj.physics.mjcf import building_xml
+from dobc_mj.model.structure import Structure
 
 __all__ = ["ShearFrameSim", "SimResult", "Divergence", "model_matrices", "DEFAULT_TIMESTEP"]
 
@@ -193,10 +193,10 @@ class ShearFrameSim:
 
     # ------------------------------------------------------------------ helpers
     def _kernel(self):
-        """The compiled kernels bound to this simulation (:class:`dobc_mj.fast.SimKernel`), or None."""
+        """The compiled kernels bound to this simulation (:class:`dobc_mj.physics.kernels.SimKernel`), or None."""
         kern = self.__dict__.get("_fast_kernel", False)
         if kern is False:
-            from .fast import SimKernel
+            from dobc_mj.physics.kernels import SimKernel
 
             kern = self._fast_kernel = SimKernel.for_sim(self)
         return kern
@@ -211,7 +211,7 @@ class ShearFrameSim:
     def ground_on_grid(self, motion, duration: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Physics grid t (N,) s over ``duration`` (default the record's) and ẍg(t) (N,) m/s² on it.
 
-        ``motion`` is a :class:`~dobc_mj.ground_motion.GroundMotion`; between its samples the acceleration
+        ``motion`` is a :class:`~dobc_mj.model.ground_motion.GroundMotion`; between its samples the acceleration
         is linear, so on a grid that contains the record's samples nothing is lost or invented.
         """
         t = self.physics_grid(motion.duration if duration is None else duration)
@@ -304,7 +304,7 @@ class ShearFrameSim:
         if self.done:
             raise RuntimeError("the episode is over: call begin() again")
         kern = self._kernel()
-        if kern is not None:  # the loop below, compiled (dobc_mj.fast): the same writes, the same mj_step calls
+        if kern is not None:  # the loop below, compiled (dobc_mj.physics.kernels): the same writes, the same mj_step calls
             Ua = None if U is None else np.asarray(U, float)
             if Ua is None or Ua.shape == (self.n,):
                 smp = kern.advance(None if Ua is None else np.ascontiguousarray(Ua))
@@ -551,7 +551,7 @@ class ShearFrameSim:
     def _run_compiled(self, controller, out, diagnostics, bar) -> int:
         """Run what the compiled kernel can of a TSMC / DOBC+TSMC episode; return the first period left to
         the Python loop (0 when the kernel does not apply, ``nctrl`` when it ran the whole episode)."""
-        from .fast import SimKernel
+        from dobc_mj.physics.kernels import SimKernel
 
         kern = self._kernel()
         if kern is None or controller is None or not SimKernel.supports(controller):
@@ -572,7 +572,7 @@ class ShearFrameSim:
             if kd < k1:
                 break
         if k > 0:  # the diagnostics TSMCController.diagnostics() would have logged, in its key order
-            from .tsmc import tsmc_control
+            from dobc_mj.control.tsmc import tsmc_control
 
             parts = tsmc_control(out["d"][:k], out["d_dot"][:k], rows["omega0_hat"][:k], controller.structure,
                                  controller.gains)  # fmt: skip

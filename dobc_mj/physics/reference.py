@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .control import Controller
-from .disturbance import Exosystem
-from .structure import Structure
+from dobc_mj.control.base import Controller
+from dobc_mj.model.disturbance import Exosystem
+from dobc_mj.model.structure import Structure
 
 __all__ = ["ExactDiscretisation", "ReferenceResult", "simulate_reference"]
 

@@ -35,6 +35,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from dobc_mj.model.units import G
+
 __all__ = [
     "G",
     "UNITS",
@@ -54,7 +56,6 @@ __all__ = [
 ]
 
 #: Standard gravity, m/s² (the shipped files were converted from m/s² with this value).
-G = 9.80665
 #: Accepted source units and their factor to m/s².
 UNITS = {"g": G, "m/s^2": 1.0, "cm/s^2": 0.01}
 _UNIT_ALIASES = {
@@ -72,7 +73,7 @@ MAX_SHIFT = 0.5
 #: Largest distance, in steps, of ``GroundMotion.t`` from the exact grid k·dt (round-off only).
 GRID_RTOL = 1e-6
 
-#: Shipped record names → file in ``dobc_mj/records``.
+#: Shipped record names → file in ``dobc_mj/model/records``.
 RECORDS = {
     "elcentro": "elcentro_1940_ns.txt",
     "elcentro-benchmark": "elcentro_1940_ns_benchmark.txt",
@@ -689,7 +690,7 @@ def record_path(name: str):
     key = _record_key(name)
     if key is None:
         raise ValueError(f"unknown record {name!r}; shipped records: {', '.join(RECORDS)}")
-    return importlib.resources.files("dobc_mj") / "records" / RECORDS[key]
+    return importlib.resources.files("dobc_mj.model") / "records" / RECORDS[key]
 
 
 def _record_key(name) -> str | None:
@@ -706,7 +707,7 @@ def _record_key(name) -> str | None:
 
 @functools.lru_cache(maxsize=None)
 def _shipped(key: str, units: str | None) -> GroundMotion:
-    return read_two_column(importlib.resources.files("dobc_mj") / "records" / RECORDS[key], units, name=key)
+    return read_two_column(importlib.resources.files("dobc_mj.model") / "records" / RECORDS[key], units, name=key)
 
 
 def load_record(name_or_path=DEFAULT_RECORD, units: str | None = None, dt: float | None = None) -> GroundMotion:

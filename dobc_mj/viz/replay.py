@@ -25,11 +25,7 @@ Open a file with ``rerun recordings/NAME.rrd``.
 
 from __future__ import annotations
 
-import argparse
 import math
-import re
-import sys
-import time as _time
 import uuid
 from pathlib import Path
 
@@ -38,8 +34,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .mjcf import _SLAB_HALF, _SLAB_THICK
-from .simulation import Divergence, SimResult
+from dobc_mj.physics.mjcf import SLAB_HALF, SLAB_THICK
+from dobc_mj.physics.simulation import Divergence, SimResult
 
 __all__ = [
     "EXAGGERATION",
@@ -50,7 +46,6 @@ __all__ = [
     "log_run",
     "save_run",
     "RerunRecorder",
-    "add_replay_parser",
 ]
 
 #: Displacement scale of the 3D view: slabs are drawn at 20 × their absolute displacement (0.15 m → 3 m).
@@ -61,10 +56,10 @@ APPLICATION_ID = "dobc_mj"
 #: The timeline every entity is logged on (a duration in s).
 TIMELINE = "sim_time"
 
-_GROUND_HALF = (_SLAB_HALF[0] * 1.5, _SLAB_HALF[1] * 1.5)  # as the MJCF ground slab
+_GROUND_HALF = (SLAB_HALF[0] * 1.5, SLAB_HALF[1] * 1.5)  # as the MJCF ground slab
 _COLUMN_INSET = 0.4  # m, columns stand this far inside the slab corners (as the MJCF column_i_j geoms)
 _COLUMN_RADIUS = 0.25  # m, as the MJCF column capsules
-_COMPARE_OFFSET = 8.0 * _SLAB_HALF[0]  # m, x offset of the uncontrolled building in the 3D view
+_COMPARE_OFFSET = 8.0 * SLAB_HALF[0]  # m, x offset of the uncontrolled building in the 3D view
 _STOREY_COLOURS = [(31, 119, 180), (44, 160, 44), (255, 127, 14), (214, 39, 40), (148, 103, 189),
                    (140, 86, 75), (227, 119, 194), (23, 190, 207)]  # fmt: skip
 _GREY = (150, 150, 150)
@@ -223,26 +218,26 @@ def _log_building(rec, root: str, result, exaggeration: float, rate: float | Non
     M = k.size
 
     hx, hy = _GROUND_HALF
-    rec.log(f"{root}/ground", rr.Boxes3D(half_sizes=[(hx, hy, _SLAB_THICK)], colors=[_GROUND_RGBA],
+    rec.log(f"{root}/ground", rr.Boxes3D(half_sizes=[(hx, hy, SLAB_THICK)], colors=[_GROUND_RGBA],
                                          fill_mode=fill, labels=["ground"], show_labels=False), static=True)
     for i in range(n + 1):
         entity = f"{root}/ground" if i == 0 else f"{root}/storey_{i}"
         if i > 0:
-            rec.log(entity, rr.Boxes3D(half_sizes=[(_SLAB_HALF[0], _SLAB_HALF[1], _SLAB_THICK)], colors=[slab_rgba],
+            rec.log(entity, rr.Boxes3D(half_sizes=[(SLAB_HALF[0], SLAB_HALF[1], SLAB_THICK)], colors=[slab_rgba],
                                        fill_mode=fill, labels=[f"storey_{i}"], show_labels=False), static=True)
         translation = np.column_stack([x[:, i], np.zeros(M), np.full(M, z[i])])
         rec.send_columns(entity, indexes=times, columns=rr.Transform3D.columns(translation=translation))
 
     # Columns: 4 per storey, from the top of slab i-1 to the bottom of slab i, at the slab corners. Unlike the
     # MJCF drawing (rigid with storey i) they lean with the drift, which the exaggeration makes visible.
-    cx, cy = _SLAB_HALF[0] - _COLUMN_INSET, _SLAB_HALF[1] - _COLUMN_INSET
+    cx, cy = SLAB_HALF[0] - _COLUMN_INSET, SLAB_HALF[1] - _COLUMN_INSET
     corners = np.array([(-cx, -cy), (cx, -cy), (cx, cy), (-cx, cy)])
     strips = np.empty((M, n, 4, 2, 3))
     strips[..., 0, 0] = x[:, :-1, None] + corners[:, 0]
     strips[..., 1, 0] = x[:, 1:, None] + corners[:, 0]
     strips[..., :, 1] = corners[:, 1][:, None]
-    strips[..., 0, 2] = (z[:-1] + _SLAB_THICK)[:, None]
-    strips[..., 1, 2] = (z[1:] - _SLAB_THICK)[:, None]
+    strips[..., 0, 2] = (z[:-1] + SLAB_THICK)[:, None]
+    strips[..., 1, 2] = (z[1:] - SLAB_THICK)[:, None]
     rec.log(f"{root}/columns", rr.LineStrips3D.from_fields(radii=_COLUMN_RADIUS, colors=[_COLUMN_RGB]), static=True)
     rec.send_columns(f"{root}/columns", indexes=times,
                      columns=rr.LineStrips3D.columns(strips=strips.reshape(M * n * 4, 2, 3)).partition([4 * n] * M))
@@ -386,7 +381,7 @@ _SAMPLE_KEYS = ("sample_t", "acc_abs", "ground_acc", "U", "omega0")  # at t_k, t
 class RerunRecorder(gymnasium.Wrapper):
     """Record every episode of a ``dobc_mj/ShearFrame-v0`` env to its own ``.rrd`` replay.
 
-    The env reports the raw physical response in ``info`` (see :class:`envs.shear_frame_v0.ShearFrameEnv`):
+    The env reports the raw physical response in ``info`` (see :class:`dobc_mj.envs.shear_frame_v0.ShearFrameEnv`):
     ``reset`` gives the state at t_0 (``t``, ``d``, ``d_dot``, ``drift``); each step gives the state it led
     to at t_{k+1} (same keys) and what was measured and applied at its start t_k (``sample_t``, ``acc_abs``,
     ``ground_acc``, ``U``, ``omega0``). The replay pairs them on t_0 … t_{N−1}, N = steps taken: every row
@@ -401,8 +396,8 @@ class RerunRecorder(gymnasium.Wrapper):
     path_pattern : str
         Output path with an ``{episode}`` field, e.g. ``"recordings/episode_{episode:03d}.rrd"``.
     controller : Controller, optional
-        The controller that drives the env (e.g. through ``envs.shear_frame_v0.run_episode``): before each
-        step its :meth:`~dobc_mj.control.Controller.diagnostics` (``s``, ``omega0_hat`` …, those of its call
+        The controller that drives the env (e.g. through ``dobc_mj.envs.shear_frame_v0.run_episode``): before each
+        step its :meth:`~dobc_mj.control.base.Controller.diagnostics` (``s``, ``omega0_hat`` …, those of its call
         at t_k) are recorded with the step.
     name : str, optional
         Label of the runs in the plots; default the controller's name, else ``"agent"``.
@@ -536,88 +531,3 @@ def _integrate_piecewise_linear(t: np.ndarray, a: np.ndarray) -> tuple[np.ndarra
     v = np.concatenate([[0.0], np.cumsum(dv)])
     dx = h * v[:-1] + h**2 * (2 * a[:-1] + a[1:]) / 6
     return v, np.concatenate([[0.0], np.cumsum(dx)])
-
-# ---------------------------------------------------------------------------------------------- CLI
-def _controller_names() -> tuple[str, ...]:
-    try:
-        from .controllers import CONTROLLER_NAMES
-    except ModuleNotFoundError as exc:
-        if exc.name != "dobc_mj.controllers":
-            raise
-        return ("uncontrolled",)
-    names = tuple(CONTROLLER_NAMES)
-    return names if "uncontrolled" in names else ("uncontrolled",) + names
-
-
-def _safe(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-") or "run"
-
-
-def add_replay_parser(subparsers) -> argparse.ArgumentParser:
-    """Register the ``replay`` sub-command on ``subparsers`` (from ``ArgumentParser.add_subparsers``)."""
-    names = _controller_names()
-    p = subparsers.add_parser(
-        "replay",
-        help="simulate a run and write a Rerun replay (.rrd) of it",
-        description="Simulate the paper's building under a ground motion with a controller (and the paper's "
-        "exogenous disturbance ω0), plus the uncontrolled run for comparison, and write a Rerun replay: a 3D "
-        f"building (displacements ×{EXAGGERATION:g}), the storey responses, control forces, ω0 and its "
-        "estimate, and the sliding variables, laid out ready to read. Open it with `rerun PATH`.",
-    )
-    p.add_argument("--controller", default="dobc-tsmc", metavar="NAME",
-                   help=f"controller: {', '.join(names)} (default dobc-tsmc)")
-    p.add_argument("--record", default="elcentro", metavar="NAME|PATH",
-                   help="shipped record name or file (default elcentro)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="use only the first S seconds of the record")
-    p.add_argument("--exaggeration", type=float, default=EXAGGERATION,
-                   help=f"displacement scale of the 3D view (default {EXAGGERATION:g})")
-    p.add_argument("--series-rate", type=float, default=None, metavar="HZ",
-                   help="decimate the time series to HZ (default: every sample; a 31 s run at 1 kHz is ~24 MB)")
-    p.add_argument("--no-exosystem", action="store_true",
-                   help="no exogenous disturbance ω0 (default: the paper's exosystem acts on every run)")
-    p.add_argument("-o", "--output", default=None, metavar="FILE.rrd",
-                   help="output file (default recordings/<controller>_<record>.rrd in the current directory)")
-    p.set_defaults(func=_cmd_replay)
-    return p
-
-
-def _cmd_replay(args) -> int:
-    from .disturbance import paper_exosystem
-    from .ground_motion import load_record
-    from .simulation import ShearFrameSim
-    from .structure import paper_building
-
-    name = (args.controller or "uncontrolled").strip()
-    names = _controller_names()
-    if name not in names:
-        raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(names)}")
-    motion = load_record(args.record)
-    if args.duration is not None:
-        motion = motion.truncated(args.duration)
-    structure = paper_building()
-    exosystem = None if args.no_exosystem else paper_exosystem()
-    sim = ShearFrameSim(structure)
-    progress = sys.stderr.isatty()
-    uncontrolled = sim.run_record(motion, exosystem=exosystem)
-    if name == "uncontrolled":
-        result, compare = uncontrolled, None
-    else:
-        from .controllers import make_controller
-
-        result = sim.run_record(motion, controller=make_controller(name, structure), exosystem=exosystem,
-                                progress=progress)
-        compare = uncontrolled
-    out = Path(args.output) if args.output else Path("recordings") / f"{_safe(name)}_{_safe(motion.name)}.rrd"
-    start = _time.perf_counter()
-    save_run(out, result, uncontrolled=compare, exaggeration=args.exaggeration, series_rate=args.series_rate)
-    log_time = _time.perf_counter() - start
-    for run in (result, compare):
-        if run is not None and run.diverged:
-            print(f"warning: {run.controller} {run.divergence}", file=sys.stderr)
-    size = out.stat().st_size
-    sim_time = result.wall_time + (compare.wall_time if compare is not None else 0.0)
-    print(f"wrote {out} ({size / 1e6:.1f} MB; {result.t.size} samples, simulated in {sim_time:.2f} s, "
-          f"logged in {log_time:.2f} s)")
-    print(f"open it with: rerun {out}")
-    return 0

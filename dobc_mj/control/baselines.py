@@ -23,10 +23,11 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg
 
-from .control import Controller
-from .disturbance import PAPER_V, PAPER_W
-from .structure import Structure
-from .systems import hinf_norm
+from dobc_mj.control.base import Controller
+from dobc_mj.model.units import G
+from dobc_mj.model.disturbance import PAPER_V, PAPER_W
+from dobc_mj.model.structure import Structure
+from dobc_mj.control.systems import hinf_norm
 
 __all__ = [
     "DEFAULT_LQR_R",
@@ -46,7 +47,6 @@ __all__ = [
 ]
 
 #: Standard gravity, m/s². The H∞ excitation channel is ω1 in g.
-G = 9.80665
 #: Default LQR control weight r (R = r·I), m/N. 1/r = 3.3e7 N/m ≈ k4/10: holding a force U costs as much as the
 #: strain energy of a spring of stiffness 1/r stretched by r·U. Gives ≈15 % of the weight under El Centro.
 DEFAULT_LQR_R = 3e-8
@@ -501,7 +501,7 @@ class HinfStateFeedback(_StateFeedback):
 class DOBCLQRController(_StateFeedback):
     """Disturbance-observer compensation plus LQR: U = −K_lqr x − ω̂0.
 
-    ω̂0 = V ξ̂ comes from the reduced-order observer (6)–(7) (:class:`dobc_mj.observer.DisturbanceObserver`)
+    ω̂0 = V ξ̂ comes from the reduced-order observer (6)–(7) (:class:`dobc_mj.control.observer.DisturbanceObserver`)
     built on the nominal (A, B) at the control period. On the first call after :meth:`reset` the observer is
     initialised with the measured x0; on later calls it is advanced with the measured x_k and the force
     U_{k−1} held over the last period, and ω̂0(t_k) is subtracted.
@@ -512,11 +512,11 @@ class DOBCLQRController(_StateFeedback):
         Nominal model (observer and LQR).
     observer_design_L : (q, 2n) array_like or object with ``.L``, optional
         Observer gain L, or a design such as ``paper_observer_design()`` (its ``.L``, and its ``.W``, ``.V``
-        when those arguments are not given). None: ``dobc_mj.observer_design.paper_observer_design()``.
+        when those arguments are not given). None: ``dobc_mj.control.observer_design.paper_observer_design()``.
     W : (q, q) array_like, optional
-        Exosystem matrix, 1/s. Default: the design's ``W``, else :data:`dobc_mj.disturbance.PAPER_W`.
+        Exosystem matrix, 1/s. Default: the design's ``W``, else :data:`dobc_mj.model.disturbance.PAPER_W`.
     V : (n, q) array_like, optional
-        Exosystem output, N. Default: the design's ``V``, else :data:`dobc_mj.disturbance.PAPER_V`.
+        Exosystem output, N. Default: the design's ``V``, else :data:`dobc_mj.model.disturbance.PAPER_V`.
     Q, R : optional
         LQR weights, see :class:`LQRController`.
     hold : {"foh", "hermite"}, optional
@@ -535,7 +535,7 @@ class DOBCLQRController(_StateFeedback):
     ):
         n = structure.n
         if observer_design_L is None:
-            from .observer_design import paper_observer_design
+            from dobc_mj.control.observer_design import paper_observer_design
 
             observer_design_L = paper_observer_design()
         L = getattr(observer_design_L, "L", observer_design_L)
@@ -571,7 +571,7 @@ class DOBCLQRController(_StateFeedback):
     def reset(self, dt: float) -> None:
         super().reset(dt)
         if self._observer is None or self._observer_dt != self.dt:
-            from .observer import DisturbanceObserver
+            from dobc_mj.control.observer import DisturbanceObserver
 
             kw = {} if self._hold is None else {"hold": self._hold}
             self._observer = DisturbanceObserver(self._A, self._B, self.W, self.V, self.L, self.dt, **kw)

@@ -1,0 +1,165 @@
+"""Every controller by name: one registry for the CLI, the comparison suite, the replays and the env.
+
+The built-in controllers are registered below; a user's controller (a trained policy, a law of their own)
+registers the same way and is then accepted everywhere a name is::
+
+    from dobc_mj.control import Controller, register_controller
+
+    class Skyhook(Controller):
+        ...
+
+    register_controller("skyhook", lambda structure, **options: Skyhook(structure))
+    # dobc_mj.evaluation.compare.run_suite(["lqr", "skyhook"], ...), the env's helpers, ``dobc-mj replay``
+
+A factory is called as ``factory(structure, **options)`` with the *nominal* structure the controller is
+designed on (never the perturbed plant). Options the built-ins understand: ``observer`` (``"paper"`` or
+``"lmi"``) and ``gains`` (:class:`~dobc_mj.control.tsmc.TSMCGains`); a factory may ignore options it does
+not use by accepting ``**options``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from dobc_mj.control.base import Controller, Uncontrolled
+from dobc_mj.model.structure import Structure, paper_building
+
+__all__ = [
+    "OBSERVERS",
+    "ControllerFactory",
+    "controller_names",
+    "make_controller",
+    "make_observer_design",
+    "register_controller",
+    "registered_factories",
+    "unregister_controller",
+]
+
+#: Observer gains: ``"paper"`` = the printed P, L of Section 4 (default, for fidelity; certified by
+#: Theorem 1 under every reading of (11)); ``"lmi"`` = our own Theorem 1 design (Clarabel).
+OBSERVERS = ("paper", "lmi")
+
+ControllerFactory = Callable[..., Controller]
+
+_FACTORIES: dict[str, ControllerFactory] = {}
+_BUILTIN: set[str] = set()
+
+
+def _key(name: str) -> str:
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"a controller name must be a non-empty string, got {name!r}")
+    return name.strip().lower().replace("_", "-").replace("+", "-")
+
+
+def register_controller(name: str, factory: ControllerFactory, *, replace: bool = False) -> None:
+    """Make ``factory`` available as controller ``name`` (case-insensitive; ``_`` and ``+`` read as ``-``).
+
+    Parameters
+    ----------
+    name : str
+    factory : callable
+        ``factory(structure, **options) -> Controller``.
+    replace : bool
+        Allow replacing an existing registration (never a built-in).
+    """
+    key = _key(name)
+    if not callable(factory):
+        raise TypeError(f"the factory of controller {name!r} must be callable, got {type(factory).__name__}")
+    if key in _BUILTIN and factory is not _FACTORIES.get(key):
+        raise ValueError(f"controller {key!r} is built in and cannot be replaced; register another name")
+    if key in _FACTORIES and not replace and factory is not _FACTORIES[key]:
+        raise ValueError(f"controller {key!r} is already registered (pass replace=True to replace it)")
+    _FACTORIES[key] = factory
+
+
+def unregister_controller(name: str) -> None:
+    """Remove a user registration (built-ins stay)."""
+    key = _key(name)
+    if key in _BUILTIN:
+        raise ValueError(f"controller {key!r} is built in and cannot be removed")
+    _FACTORIES.pop(key, None)
+
+
+def controller_names() -> tuple[str, ...]:
+    """Every registered name, the built-ins first in the order tables list them."""
+    return tuple(_FACTORIES)
+
+
+def registered_factories(*, builtin: bool = False) -> dict[str, ControllerFactory]:
+    """The registrations (by default the user's only), e.g. to install them in worker processes."""
+    return {k: f for k, f in _FACTORIES.items() if builtin or k not in _BUILTIN}
+
+
+def make_observer_design(structure: Structure | None = None, observer: str = "paper"):
+    """The observer design (an :class:`~dobc_mj.control.observer_design.ObserverDesign`) named ``observer``."""
+    from dobc_mj.control.observer_design import design_observer_gain, paper_observer_design
+
+    structure = structure or paper_building()
+    if observer == "paper":
+        return paper_observer_design(structure)
+    if observer == "lmi":
+        return design_observer_gain(structure)
+    raise ValueError(f"unknown observer {observer!r}; choose one of {', '.join(OBSERVERS)}")
+
+
+def make_controller(name: str, structure: Structure | None = None, **options) -> Controller:
+    """A fresh controller ``name`` designed on the *nominal* ``structure`` (default the paper's building).
+
+    Parameters
+    ----------
+    name : str
+        A registered name (:func:`controller_names`).
+    structure : Structure, optional
+        The nominal model the controller is designed on (never the perturbed plant).
+    **options
+        Passed to the factory (built-ins: ``observer="paper"|"lmi"``, ``gains=TSMCGains(...)``).
+    """
+    key = _key(name)
+    factory = _FACTORIES.get(key)
+    if factory is None:
+        raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(_FACTORIES)}")
+    ctrl = factory(structure or paper_building(), **options)
+    if not isinstance(ctrl, Controller):
+        raise TypeError(f"the factory of controller {key!r} returned {type(ctrl).__name__}, not a Controller")
+    return ctrl
+
+
+# ------------------------------------------------------------------------------------------ built-ins
+def _uncontrolled(structure, **_):
+    return Uncontrolled(structure.n)
+
+
+def _lqr(structure, **_):
+    from dobc_mj.control.baselines import LQRController
+
+    return LQRController(structure)
+
+
+def _hinf(structure, **_):
+    from dobc_mj.control.baselines import HinfStateFeedback
+
+    return HinfStateFeedback(structure)
+
+
+def _tsmc(structure, *, gains=None, **_):
+    from dobc_mj.control.tsmc import TSMCController, TSMCGains
+
+    return TSMCController(structure, gains or TSMCGains(), observer_design=None)
+
+
+def _dobc_tsmc(structure, *, observer="paper", gains=None, **_):
+    from dobc_mj.control.tsmc import TSMCController, TSMCGains
+
+    return TSMCController(structure, gains or TSMCGains(), observer_design=make_observer_design(structure, observer))
+
+
+def _dobc_lqr(structure, *, observer="paper", **_):
+    from dobc_mj.control.baselines import DOBCLQRController
+
+    return DOBCLQRController(structure, make_observer_design(structure, observer))
+
+
+for _name, _factory in (("uncontrolled", _uncontrolled), ("lqr", _lqr), ("hinf", _hinf), ("tsmc", _tsmc),
+                        ("dobc-tsmc", _dobc_tsmc), ("dobc-lqr", _dobc_lqr)):  # fmt: skip
+    register_controller(_name, _factory)
+    _BUILTIN.add(_name)

@@ -1,0 +1,1 @@
+"""What people look at: Rerun replays and the jobs' figures (``matplotlib.figure.Figure``, no backend switch)."""
