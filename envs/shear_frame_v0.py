@@ -162,6 +162,7 @@ class ShearFrameEnv(gymnasium.Env):
     | ``camera``           | "iso" or "front" | "iso" | scene camera |
     | ``width``, ``height``| int | 640, 480 | image size (≤ 1280 × 720) |
     | ``render_magnification`` | float | 1.0 | drawing only: displacements relative to the ground × this |
+    | ``compiled`` | bool | True | step in the compiled kernels (False: the same step as plain Python, bitwise equal, slower) |
 
     ``reset(seed=..., options=...)`` accepts the keys of :data:`RESET_OPTIONS` (``record``, ``scale``,
     ``duration``, ``tail``, ``perturbation``, ``perturbation_which``, ``disturbance``, ``xi0``, ``d0``,
@@ -211,6 +212,7 @@ class ShearFrameEnv(gymnasium.Env):
         width: int = 640,
         height: int = 480,
         render_magnification: float = 1.0,
+        compiled: bool = True,
     ):
         self.structure = paper_building() if structure is None else structure
         if not isinstance(self.structure, Structure):
@@ -286,11 +288,11 @@ class ShearFrameEnv(gymnasium.Env):
         self.render_magnification = float(render_magnification)
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.control_period}
 
-        # Inputs of the compiled step (writable float64 copies; see _step_compiled).
-        self._kernel_F = np.array(self.force_limit, dtype=float)
-        self._kernel_dref = np.array(self.drift_ref, dtype=float)
-        self._kernel_par = np.array([self.drift_weight, self.acc_weight, self.ctrl_weight, self.acc_ref, 0.0, 0.0])
-        self._plain_obs = not (self.obs_ground_acc or self.obs_acc_abs or self.obs_delay or np.any(std > 0))
+        self.compiled = bool(compiled)
+        # Inputs of the simulation's env step (contiguous float64 copies).
+        self._step_F = np.array(self.force_limit, dtype=float)
+        self._step_dref = np.array(self.drift_ref, dtype=float)
+        self._step_weights = (float(self.drift_weight), float(self.acc_weight), float(self.ctrl_weight))
         self._sims: dict[tuple, ShearFrameSim] = {}
         self._motions: collections.OrderedDict = collections.OrderedDict()
         self._renderer = None
@@ -346,9 +348,8 @@ class ShearFrameEnv(gymnasium.Env):
         sim = self._sims.get(key)
         if sim is None:
             plant = self.structure if factor == 0 else self.structure.perturbed(factor, which)
-            sim = ShearFrameSim(
-                plant, timestep=self.timestep, force_limit=self.force_limit, divergence_limit=self.divergence_limit
-            )
+            sim = ShearFrameSim(plant, timestep=self.timestep, force_limit=self.force_limit,
+                                divergence_limit=self.divergence_limit, compiled=self.compiled)  # fmt: skip
             self._sims[key] = sim
         return sim
 
@@ -409,9 +410,8 @@ class ShearFrameEnv(gymnasium.Env):
         sim = self._sim_for(s["perturbation"], s["perturbation_which"])
         a, name = self._ground(sim, s)
         self.sim = sim
-        m = sim.model
-        self._acc_adr = np.array([m.sensor_adr[m.sensor(f"acc_{i + 1}").id] for i in range(self.n)])
-        self._gacc_adr = int(m.sensor_adr[m.sensor("ground_acc").id])
+        self._acc_adr = sim.layout.acc_adr
+        self._gacc_adr = sim.layout.gacc_adr
         self.n_steps = sim.begin(
             a, control_period=self.control_period, exosystem=s["exosystem"], d0=s["d0"], d_dot0=s["d_dot0"]
         )
@@ -436,25 +436,12 @@ class ShearFrameEnv(gymnasium.Env):
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != (self.n,):
             raise ValueError(f"action must have {self.n} entries (one per storey), got shape {np.shape(action)}")
-        kern = self.sim._kernel()
-        if kern is not None:
-            return self._step_compiled(kern, a)
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action has a non-finite entry: {a}")
-        U = np.clip(a, -1.0, 1.0) * self.force_limit
         sim = self.sim
-        sample = sim.advance(U)
-        d, d_dot = sim.relative_state()
-        drift = self._drift(d)
-        r_drift = -self.drift_weight * float(np.mean((drift / self.drift_ref) ** 2))
-        r_acc = -self.acc_weight * float(np.mean((sample["acc_abs"] / self.acc_ref) ** 2))
-        r_ctrl = -self.ctrl_weight * float(np.mean((sample["U"] / self.force_limit) ** 2))
-        reward = r_drift + r_acc + r_ctrl
-        divergence = sim.check()
-        obs = self._observe(d, d_dot)
-        return self._conclude(obs, reward, divergence, d.copy(), d_dot.copy(), drift, sample["acc_abs"].copy(),
-                              sample["ground_acc"], sample["U"].copy(), np.array(sample["omega0"], float),
-                              r_drift, r_acc, r_ctrl)  # fmt: skip
+        smp = sim.env_step(a, self._step_F, self._step_dref, self._step_weights, self.acc_ref)
+        reward = smp.r_drift + smp.r_acc + smp.r_ctrl
+        obs = self._observe(smp.d, smp.d_dot)
+        return self._conclude(obs, reward, smp.divergence, smp.d, smp.d_dot, smp.drift, smp.acc_abs, smp.ground_acc,
+                              smp.U, smp.omega0, smp.r_drift, smp.r_acc, smp.r_ctrl)  # fmt: skip
 
     def _conclude(self, obs, reward, divergence, d, d_dot, drift, acc_abs, ground_acc, U, omega0, r_drift, r_acc,
                   r_ctrl):  # fmt: skip
@@ -486,26 +473,6 @@ class ShearFrameEnv(gymnasium.Env):
                 "divergence_value": divergence.value,
             }
         return obs, reward, terminated, truncated, info
-
-    def _step_compiled(self, kern, a):
-        """:meth:`step` with the physics, the state read-back and the reward terms in one compiled call
-        (:meth:`dobc_mj.physics.kernels.SimKernel.env_step`): the same numbers, bitwise."""
-        n, sim = self.n, self.sim
-        out = np.empty(6 * n + 4)
-        par = self._kernel_par
-        par[5] = sim.divergence_limit
-        status = kern.env_step(np.ascontiguousarray(a), self._kernel_F, self._kernel_dref, par, out)
-        if status == 1:
-            raise ValueError(f"action has a non-finite entry: {a}")
-        sim.k += 1
-        d, d_dot = out[:n], out[n : 2 * n]
-        ground_acc, r_drift, r_acc, r_ctrl = out[6 * n :].tolist()
-        reward = r_drift + r_acc + r_ctrl
-        divergence = sim.check() if status == 2 else None  # status 0: check() would find nothing
-        obs = out[: 2 * n].copy() if self._plain_obs else self._observe(d, d_dot)
-        # The arrays are views of this step's own buffer: nothing is shared with the env or other steps.
-        return self._conclude(obs, reward, divergence, d, d_dot, out[2 * n : 3 * n], out[3 * n : 4 * n], ground_acc,
-                              out[4 * n : 5 * n], out[5 * n : 6 * n], r_drift, r_acc, r_ctrl)  # fmt: skip
 
     @property
     def time(self) -> float:

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 import dobc_mj.envs  # noqa: F401  (registers the env ids)
+from dobc_mj.control.tsmc import BatchTSMC
 from dobc_mj.physics import kernels as fast
+from dobc_mj.physics.batch import run_batch
 from dobc_mj.control.registry import make_controller
 from dobc_mj.model.disturbance import paper_exosystem
 from dobc_mj.physics.simulation import ShearFrameSim
@@ -26,9 +28,7 @@ def ground(paper, elcentro):
 
 
 def python_sim(structure, **kw):
-    sim = ShearFrameSim(structure, **kw)
-    sim._fast_kernel = None  # no compiled kernel: the plain-Python loop
-    return sim
+    return ShearFrameSim(structure, compiled=False, **kw)  # the plain-Python step, the controller called each period
 
 
 # ---------------------------------------------------------------------------------------------- batch
@@ -39,7 +39,7 @@ def test_batch_equals_the_per_episode_runs(paper, ground, control_period):
     exo = paper_exosystem()
     factors = [0.0, 0.15, 0.3, -0.3]  # MCK × (1 + f); −30 % makes DOBC+TSMC blow up after ~1.8 s
     plants = [paper.perturbed(f) for f in factors]
-    res = fast.run_batch(plants, ground, make_controller("dobc-tsmc", paper), exosystem=exo,
+    res = run_batch(plants, ground, make_controller("dobc-tsmc", paper), exosystem=exo,
                          control_period=control_period, nthread=2)  # fmt: skip
     assert res.diverged.tolist() == [False, False, False, True]
     for i, p in enumerate(plants):
@@ -66,7 +66,7 @@ def test_batch_law_rows_equal_the_scalar_controller(paper, rng):
     nsim = 5
     proto = make_controller("dobc-tsmc", paper)
     proto.reset(1e-3)
-    law = fast.BatchTSMC(proto, nsim)
+    law = BatchTSMC(proto, nsim)
     scalars = [make_controller("dobc-tsmc", paper) for _ in range(nsim)]
     for c in scalars:
         c.reset(1e-3)
@@ -83,13 +83,13 @@ def test_batch_law_rows_equal_the_scalar_controller(paper, rng):
 def test_batch_rejects_bad_input(paper, ground):
     ctrl = make_controller("dobc-tsmc", paper)
     with pytest.raises(ValueError, match="at least one plant"):
-        fast.run_batch([], ground, ctrl)
+        run_batch([], ground, ctrl)
     from dobc_mj.model.structure import shear_building
 
     with pytest.raises(ValueError, match="4 storeys"):
-        fast.run_batch([paper, shear_building([1e6] * 3, [1e9] * 3, [1e6] * 3)], ground, ctrl)
+        run_batch([paper, shear_building([1e6] * 3, [1e9] * 3, [1e6] * 3)], ground, ctrl)
     with pytest.raises(ValueError, match="reset"):
-        fast.BatchTSMC(make_controller("dobc-tsmc", paper), 2)
+        BatchTSMC(make_controller("dobc-tsmc", paper), 2)
 
 
 # ---------------------------------------------------------------------------------------------- kernels
@@ -108,7 +108,7 @@ def test_compiled_closed_loop_equals_the_python_loop(paper, ground, name, contro
     kw = {"controller": None, "exosystem": exo, "control_period": control_period}
     sim_c = ShearFrameSim(paper)
     r_c = sim_c.run(ground, **(kw | {"controller": make_controller(name, paper)}))
-    assert sim_c._kernel() is not None  # the compiled path was the one taken
+    assert sim_c.kernel.compiled  # the compiled path was the one taken
     r_p = python_sim(paper).run(ground, **(kw | {"controller": make_controller(name, paper)}))
     assert r_c.divergence is None and r_p.divergence is None
     for key in ("d", "d_dot", "acc_abs", "drift", "U", "omega0", "ground_acc", "ground_disp", "base_shear"):
@@ -153,13 +153,11 @@ def test_compiled_env_step_is_bitwise_the_python_step(paper):
     """Same actions (saturating ones included), same observations, rewards, infos — to the last bit."""
     kw = {"duration": 1.0, "disturbance": True, "perturbation": 0.1, "force_limit": 2e6}
     env_c = gymnasium.make("dobc_mj/ShearFrame-v0", **kw)
-    env_p = gymnasium.make("dobc_mj/ShearFrame-v0", **kw)
+    env_p = gymnasium.make("dobc_mj/ShearFrame-v0", compiled=False, **kw)
     rng = np.random.default_rng(0)
     obs_c, _ = env_c.reset(seed=1)
     obs_p, _ = env_p.reset(seed=1)
-    for sim in env_p.unwrapped._sims.values():
-        sim._fast_kernel = None
-    assert env_c.unwrapped.sim._kernel() is not None and env_p.unwrapped.sim._kernel() is None
+    assert env_c.unwrapped.sim.kernel.compiled and not env_p.unwrapped.sim.kernel.compiled
     k = 0
     while True:
         a = rng.uniform(-1.5, 1.5, 4)
@@ -182,20 +180,24 @@ def test_compiled_env_step_is_bitwise_the_python_step(paper):
 @needs_jit
 def test_env_episode_with_a_controller_matches_the_python_path(paper):
     out_c = run_episode(gymnasium.make("dobc_mj/ShearFrame-v0", duration=1.0), make_controller("lqr", paper))
-    env_p = gymnasium.make("dobc_mj/ShearFrame-v0", duration=1.0)
-    for sim in env_p.unwrapped._sims.values():
-        sim._fast_kernel = None
+    env_p = gymnasium.make("dobc_mj/ShearFrame-v0", duration=1.0, compiled=False)
     out_p = run_episode(env_p, make_controller("lqr", paper))
     for key in ("d", "d_dot", "U", "reward", "acc_abs"):
         np.testing.assert_array_equal(out_c[key], out_p[key], err_msg=key)
 
 
-def test_supports_only_the_exact_tsmc_types(paper):
+def test_only_the_exact_tsmc_law_offers_a_compiled_and_a_batched_law(paper):
     class Custom(TSMCController):
         def __call__(self, t, d, d_dot):
             return super().__call__(t, d, d_dot) * 0.5
 
-    assert fast.SimKernel.supports(make_controller("dobc-tsmc", paper))
-    assert fast.SimKernel.supports(make_controller("tsmc", paper))
-    assert not fast.SimKernel.supports(Custom(paper))
-    assert not fast.SimKernel.supports(make_controller("lqr", paper))
+    def ready(c):
+        c.reset(1e-3)
+        return c
+
+    for name in ("dobc-tsmc", "tsmc"):
+        c = ready(make_controller(name, paper))
+        assert c.compiled_law().kind == "tsmc" and isinstance(c.batched(3), BatchTSMC)
+    for c in (ready(Custom(paper)), ready(make_controller("lqr", paper))):
+        assert c.compiled_law() is None and c.batched(3) is None
+    assert make_controller("tsmc", paper).compiled_law() is None  # not reset: no control period yet

@@ -9,10 +9,34 @@ what they saw and applied at the previous call.
 from __future__ import annotations
 
 import abc
+from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Controller", "Uncontrolled"]
+__all__ = ["Controller", "Uncontrolled", "CompiledLaw"]
+
+
+@dataclass(frozen=True)
+class CompiledLaw:
+    """A control law handed to the simulation's compiled kernels (see :meth:`Controller.compiled_law`).
+
+    The simulation layer knows kernels by ``kind`` only; it never imports a controller's module. The
+    kernel of a kind reads ``params`` (arrays, in the kernel's order) and reads and writes the controller's
+    state vector (:meth:`Controller.export_state` / :meth:`Controller.import_state`).
+
+    Attributes
+    ----------
+    kind : str
+        Which kernel runs the law (``"tsmc"``: the TSMC law (14) with an optional observer (6)–(7)).
+    params : tuple
+        The kernel's parameters (contiguous float64/int64 arrays and scalars).
+    rows : dict of str to int
+        Per-period signals the kernel records, name → width (e.g. ``{"s": n, "U": n}``).
+    """
+
+    kind: str
+    params: tuple
+    rows: dict
 
 
 class Controller(abc.ABC):
@@ -44,6 +68,32 @@ class Controller(abc.ABC):
     def diagnostics(self) -> dict[str, np.ndarray]:
         """Internal signals of the last call (e.g. ``"s"``, ``"omega0_hat"``), for logging. Copies."""
         return {}
+
+    # -------------------------------------------------------------- optional fast paths (public protocol)
+    def compiled_law(self) -> CompiledLaw | None:
+        """The law as arrays for a compiled kernel of the simulation layer, or None (the default: the
+        simulation calls this controller from Python every period). A controller that returns a law also
+        implements :meth:`export_state`, :meth:`import_state` and :meth:`compiled_diagnostics`."""
+        return None
+
+    def export_state(self) -> tuple[bool, np.ndarray]:
+        """(started, state vector) in the layout of :meth:`compiled_law`'s kernel (a copy)."""
+        raise NotImplementedError(f"{type(self).__name__} has no compiled law")
+
+    def import_state(self, started: bool, state: np.ndarray, last: dict[str, np.ndarray]) -> None:
+        """Leave the controller as its own calls would have, after a kernel ran periods for it; ``last``
+        holds the kernel's rows of the last period it ran (``"x"``, and the names of ``rows``)."""
+        raise NotImplementedError(f"{type(self).__name__} has no compiled law")
+
+    def compiled_diagnostics(self, d: np.ndarray, d_dot: np.ndarray, rows: dict[str, np.ndarray]) -> dict:
+        """The diagnostics (N, ...) that per-period :meth:`diagnostics` calls would have logged, from the
+        states ``d``, ``d_dot`` (N, n) and the kernel's ``rows``; keys in :meth:`diagnostics`' order."""
+        raise NotImplementedError(f"{type(self).__name__} has no compiled law")
+
+    def batched(self, nsim: int):
+        """A law over (nsim, n) arrays for lockstep sweeps (``law(d, d_dot) -> U``, with ``law.omega0_hat``),
+        or None (the default). The controller must have been :meth:`reset` for the control period."""
+        return None
 
 
 class Uncontrolled(Controller):

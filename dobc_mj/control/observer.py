@@ -235,6 +235,12 @@ class DisturbanceObserver:
         return self._xi_hat.copy()
 
     @property
+    def x(self) -> np.ndarray:
+        """The last measured state x(t_k) = [d; ḋ] (2n,), a copy."""
+        self._require_reset()
+        return self._x.copy()
+
+    @property
     def omega0_hat(self) -> np.ndarray:
         """ω̂0(t_k) = V ξ̂ (n,), N."""
         self._require_reset()

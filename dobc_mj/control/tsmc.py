@@ -33,7 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dobc_mj.control.base import Controller
+from dobc_mj.control.base import CompiledLaw, Controller
 from dobc_mj.model.structure import Structure
 
 __all__ = [
@@ -43,6 +43,7 @@ __all__ = [
     "sliding_variable",
     "tsmc_control",
     "TSMCController",
+    "BatchTSMC",
     "omega1_norm",
     "delta_bounds",
     "region_bounds",
@@ -248,7 +249,7 @@ def reaching_terms(d, v, law) -> tuple[np.ndarray, np.ndarray]:
 
     Elementwise on (n,) or (nsim, n) arrays; ``law`` carries the precomputed gain vectors (``_beta``,
     ``_gamma``, ``_gamma2`` = 2 − γ, ``_inv_bg`` = 1/(βγ), ``_K1``, ``_K2``, ``_rho``) of a
-    :class:`TSMCController` or of the batched law in :mod:`dobc_mj.physics.kernels`. The hot path of both: few temporaries.
+    :class:`TSMCController` or of the batched law :class:`BatchTSMC`. The hot path of both: few temporaries.
     """
     av = np.abs(v)
     s = np.copysign(av**law._gamma, v)
@@ -400,11 +401,67 @@ class TSMCController(Controller):
         self._x, self._s, self._w, self._U, self._U_held = x, s, w, U, U
         return U.copy()
 
-    def _restore_last_call(self, x, s, w, U) -> None:
-        """Set the state a call returning ``U`` for x = [d; ḋ] would leave (used by the compiled closed loop of
-        :mod:`dobc_mj.physics.kernels`, which inlines :meth:`__call__`; the observer is restored separately)."""
-        self._started = True
-        self._x, self._s, self._w, self._U, self._U_held = x, s, w, U, U
+    # -------------------------------------------------------------- compiled and batched paths
+    def _compilable(self) -> bool:
+        """Exactly this class's law with no observer or exactly a DisturbanceObserver (what the kernel inlines)."""
+        from dobc_mj.control.observer import DisturbanceObserver
+
+        if type(self).__call__ is not TSMCController.__call__ or not hasattr(self, "dt"):
+            return False
+        return self.observer is None or type(self.observer) is DisturbanceObserver
+
+    def compiled_law(self) -> CompiledLaw | None:
+        """Kind ``"tsmc"``: ``([K C] in CSR, diag M or M in CSR, gains, ρ, has observer, H, V)``; the kernel
+        state is ``[ξ̂ (q), x_{k−1} (2n), U held (n)]``. None for a subclass or another observer."""
+        if not self._compilable():
+            return None
+        st, gn, n = self.structure, self.gains, self.n
+        ck = _csr(np.hstack([st.K, st.C]))
+        M = np.asarray(st.M, float)
+        diag = self._m_diag is not None
+        mdiag = self._m_diag.copy() if diag else np.zeros(0)
+        mcsr = (np.zeros(n + 1, np.int64), np.zeros(0, np.int64), np.zeros(0)) if diag else _csr(M)
+        g = np.ascontiguousarray(np.vstack([gn.beta, gn.gamma, 2.0 - gn.gamma, 1.0 / (gn.beta * gn.gamma), gn.K1,
+                                            gn.K2]))  # fmt: skip
+        obs = self.observer
+        if obs is None:
+            H, V = np.zeros((0, 0)), np.zeros((n, 0))
+        else:
+            H = np.ascontiguousarray(np.hstack([obs.Phi, obs.H_k, obs.H_k1, obs.Gamma_U]))
+            V = np.ascontiguousarray(obs.V)
+        rows = {"s": n, "U": n, "omega0_hat": n} | ({"xi_hat": obs.q} if obs is not None else {})
+        return CompiledLaw("tsmc", (*ck, mdiag, *mcsr, g, float(gn.rho), obs is not None, H, V), rows)
+
+    def export_state(self) -> tuple[bool, np.ndarray]:
+        n, obs = self.n, self.observer
+        q = 0 if obs is None else obs.q
+        state = np.zeros(q + 3 * n)
+        if self._started:
+            if obs is not None:
+                state[:q] = obs.xi_hat
+                state[q : q + 2 * n] = obs.x
+            state[q + 2 * n :] = self._U_held
+        return self._started, state
+
+    def import_state(self, started: bool, state: np.ndarray, last: dict[str, np.ndarray]) -> None:
+        obs = self.observer
+        x = np.array(last["x"], dtype=float)
+        if obs is not None:
+            obs.reset(x, state[: obs.q])
+        U = np.array(last["U"], dtype=float)
+        self._started = bool(started)
+        self._x, self._s, self._w, self._U, self._U_held = x, last["s"].copy(), last["omega0_hat"].copy(), U, U
+
+    def compiled_diagnostics(self, d: np.ndarray, d_dot: np.ndarray, rows: dict[str, np.ndarray]) -> dict:
+        parts = tsmc_control(d, d_dot, rows["omega0_hat"], self.structure, self.gains)
+        out = {"s": rows["s"], "U": rows["U"], "U0": parts.U0, "U1": parts.U1, "U2": parts.U2,
+               "omega0_hat": rows["omega0_hat"]}  # fmt: skip
+        if self.observer is not None:
+            out["xi_hat"] = rows["xi_hat"]
+        return out
+
+    def batched(self, nsim: int) -> "BatchTSMC | None":
+        return BatchTSMC(self, nsim) if self._compilable() else None
 
     def diagnostics(self) -> dict[str, np.ndarray]:
         """Signals of the last call, copies: ``s`` (m), ``U``, ``U0``, ``U1``, ``U2``, ``omega0_hat`` (N), and
@@ -697,3 +754,86 @@ def entry_time(t, inside_mask):
         return None
     outside = np.flatnonzero(~m)
     return float(t[0] if outside.size == 0 else t[outside[-1] + 1])
+
+
+# ------------------------------------------------------------------------------------ batched law
+def _csr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row pointers, column indices and values of the non-zeros of A, columns ascending per row."""
+    A = np.asarray(A, float)
+    ptr = np.zeros(A.shape[0] + 1, np.int64)
+    idx, val = [], []
+    for i, row in enumerate(A):
+        nz = np.flatnonzero(row)
+        idx.extend(nz.tolist())
+        val.extend(row[nz].tolist())
+        ptr[i + 1] = len(idx)
+    return ptr, np.array(idx, np.int64), np.array(val, float)
+
+
+class BatchTSMC:
+    """The DOBC+TSMC law (14) and the observer update over (nsim, n) arrays: many episodes in lockstep.
+
+    Every simulation uses the same nominal controller (a :class:`TSMCController`, reset for the control
+    period); the operations are those of :meth:`TSMCController.__call__` and
+    :meth:`~dobc_mj.control.observer.DisturbanceObserver.update`, elementwise on rows, so each row equals
+    the scalar controller's output to round-off. Build it with :meth:`TSMCController.batched`.
+
+    Parameters
+    ----------
+    controller : TSMCController
+        Its ``structure``, ``gains`` and observer (built by ``reset(dt)``) are used; it is not called.
+    nsim : int
+    """
+
+    def __init__(self, controller: TSMCController, nsim: int):
+        if not hasattr(controller, "dt"):
+            raise ValueError("BatchTSMC needs a controller that has been reset(dt) for the control period")
+        st, gn = controller.structure, controller.gains
+        n = st.n
+        self.n, self.nsim = n, int(nsim)
+        M = np.asarray(st.M, float)
+        self._m_diag = np.diag(M).copy() if np.count_nonzero(M - np.diag(np.diag(M))) == 0 else None
+        self._MT = M.T.copy()
+        self._CKT = np.ascontiguousarray(np.hstack([st.K, st.C]).T)  # x (nsim, 2n) @ [K C]ᵀ
+        self._beta, self._gamma, self._gamma2 = gn.beta, gn.gamma, 2.0 - gn.gamma
+        self._inv_bg = 1.0 / (gn.beta * gn.gamma)
+        self._K1, self._K2, self._rho = gn.K1, gn.K2, gn.rho
+        obs = controller.observer
+        self.has_observer = obs is not None
+        if obs is not None:
+            self._HT = np.ascontiguousarray(np.hstack([obs.Phi, obs.H_k, obs.H_k1, obs.Gamma_U]).T)
+            self._VT = np.ascontiguousarray(obs.V.T)
+            self.q = obs.q
+            self._z = np.zeros((self.nsim, self._HT.shape[0]))
+        self._started = False
+        self.s = self.U = self.omega0_hat = self.xi_hat = None
+
+    def __call__(self, d: np.ndarray, d_dot: np.ndarray) -> np.ndarray:
+        """U (nsim, n) N for the measured d, ḋ (nsim, n) at t_k (the observer first advanced to t_k)."""
+        n = self.n
+        x = np.concatenate((d, d_dot), axis=1)
+        if self.has_observer:
+            q, z = self.q, self._z
+            if self._started:
+                z[:, q + 2 * n : q + 4 * n] = x
+                z[:, q + 4 * n :] = self.U
+                z[:, :q] = z @ self._HT
+            else:
+                z[:, :q] = 0.0
+            z[:, q : q + 2 * n] = x
+            xi = z[:, :q]
+            w = xi @ self._VT
+            self.xi_hat = xi.copy()
+        else:
+            w = np.zeros((self.nsim, n))
+        self._started = True
+        s, a = reaching_terms(x[:, :n], x[:, n:], self)
+        if self._m_diag is None:
+            a = a @ self._MT
+        else:
+            a *= self._m_diag
+        a += w
+        U = x @ self._CKT
+        U -= a
+        self.s, self.U, self.omega0_hat = s, U, w
+        return U

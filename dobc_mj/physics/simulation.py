@@ -1,15 +1,21 @@
 """The simulation layer: the MuJoCo building on a moving ground, open or closed loop.
 
-This module and the Gymnasium env are the only code that touches ``MjData``. Everything is read and written
-through element names (``x_i``, ``u_i``, ``ground_drive``, ``acc_i``).
+This module, :mod:`dobc_mj.physics.kernels`, :mod:`dobc_mj.physics.batch` and the Gymnasium env are the only
+code that touches ``MjData``. Everything is read and written through element names (``x_i``, ``u_i``,
+``ground_drive``, ``acc_i``), resolved once into a public :class:`Layout`.
 
-Input discretisation (so that the error measured against :mod:`dobc_mj.physics.reference` is the integrator's):
+Input discretisation (so that the error measured against :mod:`dobc_mj.physics.reference` is the integrator's),
+held by :class:`EpisodeInput`:
 
 * ground acceleration — the activation of ``ground_drive`` equals a(t_k) at every physics step and its
   control is the slope (a(t_{k+1}) − a(t_k))/h, so RK4 sees the piecewise-linear record *exactly* at every
   stage time;
 * control forces U — held over a control period (zero-order hold), as a real digital controller does;
 * exogenous disturbance ω0 — sampled at the middle of each physics step and held over it (second order).
+
+One definition each: the control period's physics (:func:`dobc_mj.physics.kernels.advance`, compiled or
+plain), the divergence rule (:func:`divergence_of`, guarded by :func:`dobc_mj.physics.kernels.needs_check`)
+and the env's reward terms (:func:`dobc_mj.physics.kernels.reward_terms`).
 """
 
 from __future__ import annotations
@@ -23,13 +29,14 @@ import numpy as np
 
 from dobc_mj.control.base import Controller
 from dobc_mj.model.disturbance import Exosystem
-from dobc_mj.physics.mjcf import building_xml
 from dobc_mj.model.structure import Structure
+from dobc_mj.physics.kernels import MAX_FORCE, SimKernel
+from dobc_mj.physics.mjcf import building_xml
 
-__all__ = ["ShearFrameSim", "SimResult", "Divergence", "model_matrices", "DEFAULT_TIMESTEP"]
+__all__ = ["ShearFrameSim", "SimResult", "Divergence", "Layout", "EpisodeInput", "EnvSample", "divergence_of",
+           "model_matrices", "DEFAULT_TIMESTEP", "MAX_FORCE"]  # fmt: skip
 
 DEFAULT_TIMESTEP = 1e-3  # s: RK4 at 1 ms reproduces the exact solution to ~3e-9 relative RMS
-_MAX_FORCE = 1e10  # N: MuJoCo treats larger controls as a numerical blow-up (mjMAXVAL) and zeroes them
 _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 _BADCTRL = int(mujoco.mjtWarning.mjWARN_BADCTRL)
 
@@ -45,6 +52,187 @@ class Divergence:
 
     def __str__(self) -> str:
         return f"diverged at t = {self.time:.3f} s on storey {self.storey}: {self.reason}"
+
+
+def divergence_of(t: float, d: np.ndarray, warnings: np.ndarray, limit: float, U=None) -> Divergence | None:
+    """The one divergence rule: a :class:`Divergence` if the state at ``t`` (or the requested force) ran away.
+
+    Parameters
+    ----------
+    t : float, s
+    d : (n,) ndarray, m
+        Storey displacements relative to the ground.
+    warnings : ndarray
+        ``MjData.warning.number`` (MuJoCo's counters: a non-finite/huge acceleration or control).
+    limit : float, m
+        |d_i| above this is a divergence (default of the simulation: the building's height).
+    U : (n,) array_like, N, optional
+        The requested forces: non-finite or above :data:`MAX_FORCE` is a divergence.
+    """
+    for w, what in ((_BADQACC, "acceleration"), (_BADCTRL, "control")):
+        if warnings[w] > 0:
+            i = int(np.nanargmax(np.where(np.isfinite(d), np.abs(d), np.inf)))
+            return Divergence(t, i + 1, float(d[i]), f"MuJoCo reported a non-finite or huge {what}")
+    bad = ~np.isfinite(d)
+    if bad.any():
+        i = int(np.argmax(bad))
+        return Divergence(t, i + 1, float(d[i]), "non-finite displacement")
+    over = np.abs(d) > limit
+    if over.any():
+        i = int(np.argmax(np.abs(d)))
+        return Divergence(t, i + 1, float(d[i]), f"|d_{i + 1}| = {abs(d[i]):.3g} m exceeds the divergence limit {limit:g} m")
+    if U is not None:
+        U = np.asarray(U, float)
+        huge = ~np.isfinite(U) | (np.abs(U) > MAX_FORCE)
+        if huge.any():
+            i = int(np.argmax(huge))
+            return Divergence(t, i + 1, float(d[i]),
+                              f"the controller asked for a non-finite or huge force on storey {i + 1}: {U[i]:.3g} N")
+    return None
+
+
+@dataclass(frozen=True)
+class Layout:
+    """MuJoCo addresses of the building's named elements, resolved once per model.
+
+    Attributes
+    ----------
+    n : int
+    qadr, vadr : (n,) int — qpos / qvel addresses of the storey joints ``x_i``
+    g_qadr, g_vadr : int — of ``ground_joint``
+    u_ids : (n,) int — actuators ``u_i``
+    drive_id, drive_act : int — actuator ``ground_drive`` and its activation address
+    acc_adr, drift_adr : (n,) int — sensordata addresses of ``acc_i`` (x component) and ``drift_i``
+    gacc_adr : int — of ``ground_acc``
+    """
+
+    n: int
+    qadr: np.ndarray
+    vadr: np.ndarray
+    g_qadr: int
+    g_vadr: int
+    u_ids: np.ndarray
+    drive_id: int
+    drive_act: int
+    acc_adr: np.ndarray
+    drift_adr: np.ndarray
+    gacc_adr: int
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, n: int) -> "Layout":
+        joints = [model.joint(f"x_{i + 1}") for i in range(n)]
+        g = model.joint("ground_joint")
+        drive = model.actuator("ground_drive")
+
+        def sensor(name):
+            return int(model.sensor_adr[model.sensor(name).id])
+
+        return cls(
+            n=n,
+            qadr=np.array([model.jnt_qposadr[j.id] for j in joints]),
+            vadr=np.array([model.jnt_dofadr[j.id] for j in joints]),
+            g_qadr=int(model.jnt_qposadr[g.id]),
+            g_vadr=int(model.jnt_dofadr[g.id]),
+            u_ids=np.array([model.actuator(f"u_{i + 1}").id for i in range(n)]),
+            drive_id=int(drive.id),
+            drive_act=int(model.actuator_actadr[drive.id]),
+            acc_adr=np.array([sensor(f"acc_{i + 1}") for i in range(n)]),
+            drift_adr=np.array([sensor(f"drift_{i + 1}") for i in range(n)]),
+            gacc_adr=sensor("ground_acc"),
+        )
+
+    def packed(self) -> np.ndarray:
+        """The layout as one int64 vector for the kernels:
+        [n, g_qadr, g_vadr, drive_id, drive_act, gacc_adr, qadr, vadr, u_ids, acc_adr, drift_adr]."""
+        head = [self.n, self.g_qadr, self.g_vadr, self.drive_id, self.drive_act, self.gacc_adr]
+        return np.concatenate([np.array(head), self.qadr, self.vadr, self.u_ids, self.acc_adr,
+                               self.drift_adr]).astype(np.int64)  # fmt: skip
+
+    def force_bounds(self, model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) (n,) N of the storey actuators (±inf where not force-limited)."""
+        lim = model.actuator_forcelimited[self.u_ids].astype(bool)
+        rng = model.actuator_forcerange[self.u_ids]
+        return np.where(lim, rng[:, 0], -np.inf), np.where(lim, rng[:, 1], np.inf)
+
+
+@dataclass(frozen=True)
+class EpisodeInput:
+    """What drives an episode, on the physics grid t_p = p h.
+
+    Attributes
+    ----------
+    a : (P + 1,) m/s² — ground acceleration at the physics steps
+    slope : (P,) m/s³ — (a_{p+1} − a_p) / h, the control of ``ground_drive``
+    w0 : (P, n) N or None — ω0 at the middle of each physics step
+    sub : int — physics steps per control period
+    nctrl : int — control periods (P = nctrl · sub)
+    h : float, s — physics step
+    """
+
+    a: np.ndarray
+    slope: np.ndarray
+    w0: np.ndarray | None
+    sub: int
+    nctrl: int
+    h: float
+    w0_rows: np.ndarray = field(repr=False)  # w0, or an empty (0, n) array: what the kernels take
+
+    @classmethod
+    def build(cls, ground_acc, h: float, control_period: float | None, exosystem: Exosystem | None,
+              n: int) -> "EpisodeInput":  # fmt: skip
+        a = np.asarray(ground_acc, float)
+        if a.ndim != 1 or a.size < 2:
+            raise ValueError("ground_acc must be a 1-D array with at least two samples")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"ground_acc has a non-finite sample at index {int(np.argmax(~np.isfinite(a)))}")
+        dt_c = h if control_period is None else float(control_period)
+        sub = int(round(dt_c / h))
+        if sub < 1 or abs(sub * h - dt_c) > 1e-9 * dt_c:
+            raise ValueError(f"control period {dt_c} s must be a whole multiple of the physics step {h} s")
+        nctrl = (a.size - 1) // sub
+        nphys = nctrl * sub
+        a = a[: nphys + 1]
+        w0 = exosystem.omega0((np.arange(nphys) + 0.5) * h) if exosystem is not None else None
+        return cls(a=a, slope=np.diff(a) / h, w0=w0, sub=sub, nctrl=nctrl, h=h,
+                   w0_rows=w0 if w0 is not None else np.zeros((0, n)))
+
+    @property
+    def control_period(self) -> float:
+        return self.sub * self.h
+
+    def rollout_controls(self, model: mujoco.MjModel, layout: Layout) -> tuple[np.ndarray, int]:
+        """(control (P, ncols), control_spec) of ``mujoco.rollout`` for the uncontrolled episode."""
+        cspec = mujoco.mjtState.mjSTATE_CTRL
+        ncols = model.nu
+        if self.w0 is not None:
+            cspec = cspec | mujoco.mjtState.mjSTATE_QFRC_APPLIED
+            ncols += model.nv
+        control = np.zeros((self.slope.size, ncols))
+        control[:, layout.drive_id] = self.slope
+        if self.w0 is not None:
+            control[:, model.nu + layout.vadr] = self.w0
+        return control, cspec
+
+
+@dataclass(frozen=True)
+class EnvSample:
+    """One env step as the simulation measured it (arrays owned by the caller).
+
+    ``d``, ``d_dot``, ``drift`` (n,) at t_{k+1}; ``acc_abs``, ``U`` (applied), ``omega0`` (n,) and
+    ``ground_acc`` at t_k with U applied; reward terms; ``divergence`` or None.
+    """
+
+    d: np.ndarray
+    d_dot: np.ndarray
+    drift: np.ndarray
+    acc_abs: np.ndarray
+    U: np.ndarray
+    omega0: np.ndarray
+    ground_acc: float
+    r_drift: float
+    r_acc: float
+    r_ctrl: float
+    divergence: Divergence | None
 
 
 @dataclass
@@ -108,34 +296,6 @@ class SimResult:
         return self.d + self.ground_disp[:, None]
 
 
-def model_matrices(model: mujoco.MjModel, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """M, C, K of the storey DOFs read back from a compiled model.
-
-    M from ``mj_fullM``; K and C as the response of ``qfrc_passive`` to unit storey displacements and
-    velocities (the passive forces are linear, so this is exact to round-off).
-    """
-    data = mujoco.MjData(model)
-    adr = np.array([model.jnt_dofadr[model.joint(f"x_{i + 1}").id] for i in range(n)])
-    qadr = np.array([model.jnt_qposadr[model.joint(f"x_{i + 1}").id] for i in range(n)])
-    mujoco.mj_forward(model, data)
-    full = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, full)
-    M = full[np.ix_(adr, adr)]
-    K = np.zeros((n, n))
-    C = np.zeros((n, n))
-    for j in range(n):
-        data.qpos[:] = 0
-        data.qvel[:] = 0
-        data.qpos[qadr[j]] = 1.0
-        mujoco.mj_forward(model, data)
-        K[:, j] = -data.qfrc_passive[adr]
-        data.qpos[:] = 0
-        data.qvel[adr[j]] = 1.0
-        mujoco.mj_forward(model, data)
-        C[:, j] = -data.qfrc_passive[adr]
-    return M, C, K
-
-
 class ShearFrameSim:
     """A structure in MuJoCo, shaken through its moving ground.
 
@@ -151,6 +311,20 @@ class ShearFrameSim:
         Actuator saturation (MJCF ``forcerange``).
     divergence_limit : float, m, optional
         |d_i| above this stops the run and reports a divergence. Default: the building's total height.
+    compiled : bool
+        Run the step, and controllers that offer a :meth:`~dobc_mj.control.base.Controller.compiled_law`,
+        in the numba kernels (default). False: the same step as plain Python and every controller called
+        from Python each period — the same numbers (tested), slower. May be changed between episodes.
+
+    Attributes
+    ----------
+    model, data : MjModel, MjData
+    layout : Layout
+        The named addresses.
+    episode : EpisodeInput or None
+        The current episode (after :meth:`begin`).
+    k : int
+        The current control period.
     """
 
     def __init__(
@@ -161,6 +335,7 @@ class ShearFrameSim:
         integrator: str = "RK4",
         force_limit=None,
         divergence_limit: float | None = None,
+        compiled: bool = True,
     ):
         self.structure = structure
         self.n = n = structure.n
@@ -169,37 +344,27 @@ class ShearFrameSim:
         self.data = mujoco.MjData(self.model)
         self.h = float(timestep)
         self.divergence_limit = float(np.sum(structure.heights)) if divergence_limit is None else float(divergence_limit)
-        m = self.model
-        joints = [m.joint(f"x_{i + 1}") for i in range(n)]
-        self._qadr = np.array([m.jnt_qposadr[j.id] for j in joints])
-        self._vadr = np.array([m.jnt_dofadr[j.id] for j in joints])
-        g = m.joint("ground_joint")
-        self._g_qadr = int(m.jnt_qposadr[g.id])
-        self._g_vadr = int(m.jnt_dofadr[g.id])
-        self._u_ids = np.array([m.actuator(f"u_{i + 1}").id for i in range(n)])
-        drive = m.actuator("ground_drive")
-        self._drive_id = int(drive.id)
-        self._drive_act = int(m.actuator_actadr[drive.id])
-
-        def sensor_adr(name):
-            return int(m.sensor_adr[m.sensor(name).id])
-
-        self._acc_adr = np.array([sensor_adr(f"acc_{i + 1}") for i in range(n)])  # x component first
-        self._drift_adr = np.array([sensor_adr(f"drift_{i + 1}") for i in range(n)])
-        self._gacc_adr = sensor_adr("ground_acc")
-        kg, _ = structure.spring_network("K")
-        cg, _ = structure.spring_network("C")
-        self._kg, self._cg = kg, cg
+        self.layout = Layout.of(self.model, n)
+        self.compiled = bool(compiled)
+        self._kernels: dict[bool, SimKernel] = {}
+        self.episode: EpisodeInput | None = None
+        self.k = 0
 
     # ------------------------------------------------------------------ helpers
-    def _kernel(self):
-        """The compiled kernels bound to this simulation (:class:`dobc_mj.physics.kernels.SimKernel`), or None."""
-        kern = self.__dict__.get("_fast_kernel", False)
-        if kern is False:
-            from dobc_mj.physics.kernels import SimKernel
-
-            kern = self._fast_kernel = SimKernel.for_sim(self)
+    @property
+    def kernel(self) -> SimKernel:
+        """The step functions bound to this model and data (compiled unless :attr:`compiled` is False or
+        the kernels are not available; :attr:`SimKernel.compiled` says which)."""
+        kern = self._kernels.get(self.compiled)
+        if kern is None:
+            kern = self._kernels[self.compiled] = SimKernel(self.model, self.data, self.layout, compiled=self.compiled)
         return kern
+
+    def base_shear(self, d: np.ndarray, d_dot: np.ndarray) -> np.ndarray:
+        """(N,) N — force in the structural elements attached to the ground for states (N, n)."""
+        kg, _ = self.structure.spring_network("K")
+        cg, _ = self.structure.spring_network("C")
+        return d @ kg + d_dot @ cg
 
     def physics_grid(self, duration: float) -> np.ndarray:
         """Physics step times t_k = k h covering [0, duration]."""
@@ -225,10 +390,10 @@ class ShearFrameSim:
         """Zero state at t = 0 with the ground at rest at x_g = 0 and ground acceleration ``ground_acc0``."""
         mujoco.mj_resetData(self.model, self.data)
         if d0 is not None:
-            self.data.qpos[self._qadr] = d0
+            self.data.qpos[self.layout.qadr] = d0
         if d_dot0 is not None:
-            self.data.qvel[self._vadr] = d_dot0
-        self.data.act[self._drive_act] = ground_acc0
+            self.data.qvel[self.layout.vadr] = d_dot0
+        self.data.act[self.layout.drive_act] = ground_acc0
 
     # ------------------------------------------------------------------ stepping (shared by runs and the env)
     def begin(
@@ -253,47 +418,44 @@ class ShearFrameSim:
         d0, d_dot0 : (n,) array_like, optional
             Initial relative state (default rest).
         """
-        a = np.asarray(ground_acc, float)
-        if a.ndim != 1 or a.size < 2:
-            raise ValueError("ground_acc must be a 1-D array with at least two samples")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"ground_acc has a non-finite sample at index {int(np.argmax(~np.isfinite(a)))}")
-        dt_c = self.h if control_period is None else float(control_period)
-        sub = int(round(dt_c / self.h))
-        if sub < 1 or abs(sub * self.h - dt_c) > 1e-9 * dt_c:
-            raise ValueError(f"control period {dt_c} s must be a whole multiple of the physics step {self.h} s")
-        self.sub = sub
-        self.control_period = sub * self.h
-        self.nctrl = (a.size - 1) // sub
-        nphys = self.nctrl * sub
-        self._a = a[: nphys + 1]
-        self._slope = np.diff(self._a) / self.h
-        self._w0 = exosystem.omega0((np.arange(nphys) + 0.5) * self.h) if exosystem is not None else None
+        self.episode = ep = EpisodeInput.build(ground_acc, self.h, control_period, exosystem, self.n)
         self.k = 0
-        self.reset(a[0], d0, d_dot0)
-        return self.nctrl
+        self.reset(ep.a[0], d0, d_dot0)
+        return ep.nctrl
+
+    @property
+    def sub(self) -> int:
+        return self.episode.sub
+
+    @property
+    def nctrl(self) -> int:
+        return self.episode.nctrl
+
+    @property
+    def control_period(self) -> float:
+        return self.episode.control_period
 
     @property
     def time(self) -> float:
         """Time of the current control sample t_k, s."""
-        return self.k * self.control_period
+        return 0.0 if self.episode is None else self.k * self.episode.control_period
 
     @property
     def done(self) -> bool:
-        return self.k >= self.nctrl
+        return self.k >= self.episode.nctrl
 
     def relative_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Current (d, ḋ), (n,) each, m and m/s, relative to the ground (copies)."""
-        return self.data.qpos[self._qadr], self.data.qvel[self._vadr]
+        return self.data.qpos[self.layout.qadr], self.data.qvel[self.layout.vadr]
 
     def clip_force(self, U: np.ndarray) -> np.ndarray:
         """U limited to the actuators' force range (what the actuators will apply)."""
-        m = self.model
-        lim = m.actuator_forcelimited[self._u_ids].astype(bool)
-        if not lim.any():
-            return U
-        rng = m.actuator_forcerange[self._u_ids]
-        return np.where(lim, np.clip(U, rng[:, 0], rng[:, 1]), U)
+        lo, hi = self.kernel.lo, self.kernel.hi
+        return np.clip(U, lo, hi) if np.isfinite(lo).any() or np.isfinite(hi).any() else U
+
+    def _require_period(self) -> None:
+        if self.episode is None or self.done:
+            raise RuntimeError("the episode is over: call begin() again")
 
     def advance(self, U=None) -> dict:
         """Hold the storey forces ``U`` (n,) N over one control period and step the physics.
@@ -301,67 +463,39 @@ class ShearFrameSim:
         Returns what the sensors saw at t_k with U applied: ``acc_abs`` (n,), ``drift`` (n,), ``ground_acc``,
         ``U`` (applied, after force limits) and ``omega0`` (n,).
         """
-        if self.done:
-            raise RuntimeError("the episode is over: call begin() again")
-        kern = self._kernel()
-        if kern is not None:  # the loop below, compiled (dobc_mj.physics.kernels): the same writes, the same mj_step calls
-            Ua = None if U is None else np.asarray(U, float)
-            if Ua is None or Ua.shape == (self.n,):
-                smp = kern.advance(None if Ua is None else np.ascontiguousarray(Ua))
-                self.k += 1
-                n = self.n
-                return {"acc_abs": smp[:n].copy(), "drift": smp[n : 2 * n].copy(), "ground_acc": float(smp[4 * n]),
-                        "U": smp[2 * n : 3 * n].copy(), "omega0": smp[3 * n : 4 * n].copy()}  # fmt: skip
-        m, d = self.model, self.data
-        if U is not None:
-            d.ctrl[self._u_ids] = self.clip_force(np.asarray(U, float))
-        base = self.k * self.sub
-        drive, act_adr, vadr = self._drive_id, self._drive_act, self._vadr
-        sample = None
-        for j in range(self.sub):
-            p = base + j
-            d.ctrl[drive] = self._slope[p]
-            d.act[act_adr] = self._a[p]  # exact: no round-off accumulates in the activation
-            if self._w0 is not None:
-                d.qfrc_applied[vadr] = self._w0[p]
-            mujoco.mj_step(m, d)
-            if j == 0:  # after a step the sensors describe its start: t_k, with U_k applied
-                sd = d.sensordata
-                sample = {
-                    "acc_abs": sd[self._acc_adr],
-                    "drift": sd[self._drift_adr],
-                    "ground_acc": float(sd[self._gacc_adr]),
-                    "U": d.actuator_force[self._u_ids],
-                    "omega0": self._w0[p] if self._w0 is not None else np.zeros(self.n),
-                }
+        self._require_period()
+        Ua = None if U is None else np.asarray(U, float)
+        if Ua is not None and Ua.shape != (self.n,):
+            raise ValueError(f"U must have shape ({self.n},), got {Ua.shape}")
+        smp = self.kernel.advance(self.episode, self.k, Ua)
         self.k += 1
-        return sample
+        n = self.n
+        return {"acc_abs": smp[:n].copy(), "drift": smp[n : 2 * n].copy(), "ground_acc": float(smp[4 * n]),
+                "U": smp[2 * n : 3 * n].copy(), "omega0": smp[3 * n : 4 * n].copy()}  # fmt: skip
+
+    def env_step(self, action: np.ndarray, F: np.ndarray, dref: np.ndarray, weights, acc_ref: float) -> EnvSample:
+        """The env's step: U = clip(action, −1, 1) · F over one control period, the state after it and the
+        reward terms (:func:`~dobc_mj.physics.kernels.reward_terms` with ``weights`` = (w_drift, w_acc,
+        w_ctrl), drift scales ``dref`` (n,) m and ``acc_ref`` m/s²)."""
+        self._require_period()
+        n = self.n
+        a = np.ascontiguousarray(action, dtype=float)
+        out = np.empty(6 * n + 4)
+        par = np.array([weights[0], weights[1], weights[2], acc_ref, 0.0, self.divergence_limit])
+        status = self.kernel.env_step(self.episode, self.k, a, F, dref, par, out)
+        if status == 1:
+            raise ValueError(f"action has a non-finite entry: {action}")
+        self.k += 1
+        divergence = self.check() if status == 2 else None  # status 0: the rule would find nothing
+        # Views of this step's own buffer: nothing is shared with the env or other steps.
+        return EnvSample(out[:n], out[n : 2 * n], out[2 * n : 3 * n], out[3 * n : 4 * n], out[4 * n : 5 * n],
+                         out[5 * n : 6 * n], float(out[6 * n]), float(out[6 * n + 1]), float(out[6 * n + 2]),
+                         float(out[6 * n + 3]), divergence)  # fmt: skip
 
     def check(self, U=None) -> Divergence | None:
         """A :class:`Divergence` if the current state (or the requested force ``U``) has run away."""
-        t = self.time
-        d = self.data.qpos[self._qadr]
-        for w, what in ((mujoco.mjtWarning.mjWARN_BADQACC, "acceleration"), (mujoco.mjtWarning.mjWARN_BADCTRL, "control")):
-            if self.data.warning[w].number > 0:
-                i = int(np.nanargmax(np.where(np.isfinite(d), np.abs(d), np.inf)))
-                return Divergence(t, i + 1, float(d[i]), f"MuJoCo reported a non-finite or huge {what}")
-        bad = ~np.isfinite(d)
-        if bad.any():
-            i = int(np.argmax(bad))
-            return Divergence(t, i + 1, float(d[i]), "non-finite displacement")
-        over = np.abs(d) > self.divergence_limit
-        if over.any():
-            i = int(np.argmax(np.abs(d)))
-            return Divergence(t, i + 1, float(d[i]),
-                              f"|d_{i + 1}| = {abs(d[i]):.3g} m exceeds the divergence limit {self.divergence_limit:g} m")
-        if U is not None:
-            U = np.asarray(U, float)
-            huge = ~np.isfinite(U) | (np.abs(U) > _MAX_FORCE)
-            if huge.any():
-                i = int(np.argmax(huge))
-                return Divergence(t, i + 1, float(d[i]),
-                                  f"the controller asked for a non-finite or huge force on storey {i + 1}: {U[i]:.3g} N")
-        return None
+        return divergence_of(self.time, self.data.qpos[self.layout.qadr], self.data.warning.number,
+                             self.divergence_limit, U)  # fmt: skip
 
     # ------------------------------------------------------------------ runs
     def run(
@@ -407,59 +541,65 @@ class ShearFrameSim:
     def _finish(self, out, N, diagnostics, divergence, name) -> SimResult:
         t = np.arange(N) * self.control_period
         out = {k: v[:N] for k, v in out.items()}
-        base_shear = out["d"] @ self._kg + out["d_dot"] @ self._cg
-        return SimResult(t=t, base_shear=base_shear, diagnostics={k: np.asarray(v[:N]) for k, v in diagnostics.items()},
+        return SimResult(t=t, base_shear=self.base_shear(out["d"], out["d_dot"]),
+                         diagnostics={k: np.asarray(v[:N]) for k, v in diagnostics.items()},
                          divergence=divergence, controller=name, masses=np.diag(self.structure.M).copy(),
-                         heights=np.asarray(self.structure.heights).copy(), **out)
+                         heights=np.asarray(self.structure.heights).copy(), **out)  # fmt: skip
+
+    def _record_state(self, k, out) -> None:
+        """Row k of the state (d, ḋ, ground) from MjData."""
+        d, lay = self.data, self.layout
+        out["d"][k] = d.qpos[lay.qadr]
+        out["d_dot"][k] = d.qvel[lay.vadr]
+        out["ground_disp"][k] = d.qpos[lay.g_qadr]
+        out["ground_vel"][k] = d.qvel[lay.g_vadr]
+
+    def _record_sample(self, k, out, smp) -> None:
+        """Row k of what the sensors saw at t_k (a kernel sample [acc, drift, U, ω0, ẍg])."""
+        n = self.n
+        out["acc_abs"][k] = smp[:n]
+        out["drift"][k] = smp[n : 2 * n]
+        out["U"][k] = smp[2 * n : 3 * n]
+        out["omega0"][k] = smp[3 * n : 4 * n]
+        out["ground_acc"][k] = smp[4 * n]
 
     def _final_sample(self, k, out):
         """Row k from MjData after a forward pass at the final state (nothing is stepped)."""
-        d = self.data
+        d, lay = self.data, self.layout
         mujoco.mj_forward(self.model, d)
-        out["d"][k] = d.qpos[self._qadr]
-        out["d_dot"][k] = d.qvel[self._vadr]
-        out["acc_abs"][k] = d.sensordata[self._acc_adr]
-        out["drift"][k] = d.sensordata[self._drift_adr]
-        out["ground_disp"][k] = d.qpos[self._g_qadr]
-        out["ground_vel"][k] = d.qvel[self._g_vadr]
-        out["ground_acc"][k] = d.sensordata[self._gacc_adr]
-        out["U"][k] = d.actuator_force[self._u_ids]
-        if self._w0 is not None:
-            out["omega0"][k] = self._w0[-1]
+        self._record_state(k, out)
+        out["acc_abs"][k] = d.sensordata[lay.acc_adr]
+        out["drift"][k] = d.sensordata[lay.drift_adr]
+        out["ground_acc"][k] = d.sensordata[lay.gacc_adr]
+        out["U"][k] = d.actuator_force[lay.u_ids]
+        if self.episode.w0 is not None:
+            out["omega0"][k] = self.episode.w0[-1]
 
     def _run_rollout(self) -> SimResult:
         """Uncontrolled episode stepped in C: no Python in the loop."""
-        m, d = self.model, self.data
-        N = self._slope.size
+        m, d, lay, ep = self.model, self.data, self.layout, self.episode
+        N = ep.slope.size
         spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         state0 = np.zeros(mujoco.mj_stateSize(m, spec))
         mujoco.mj_getState(m, d, state0, spec)
-        cspec = mujoco.mjtState.mjSTATE_CTRL
-        ncols = m.nu
-        if self._w0 is not None:
-            cspec = cspec | mujoco.mjtState.mjSTATE_QFRC_APPLIED
-            ncols += m.nv
-        control = np.zeros((N, ncols))
-        control[:, self._drive_id] = self._slope
-        if self._w0 is not None:
-            control[:, m.nu + self._vadr] = self._w0
+        control, cspec = ep.rollout_controls(m, lay)
         state, sensordata = mujoco.rollout.rollout(m, [d], state0, control[None], control_spec=cspec)
         state, sensordata = state[0], sensordata[0]
         # Sensors after step k describe the state before it (t_k); the states are those after it (t_{k+1}).
         out = self._alloc(N + 1)
         qpos_adr = 1  # FULLPHYSICS = [time, qpos, qvel, act, ...]
         qvel_adr = 1 + m.nq
-        out["d"][1:] = state[:, qpos_adr + self._qadr]
-        out["d_dot"][1:] = state[:, qvel_adr + self._vadr]
-        out["ground_disp"][1:] = state[:, qpos_adr + self._g_qadr]
-        out["ground_vel"][1:] = state[:, qvel_adr + self._g_vadr]
-        out["acc_abs"][:N] = sensordata[:, self._acc_adr]
-        out["drift"][:N] = sensordata[:, self._drift_adr]
-        out["ground_acc"][:N] = sensordata[:, self._gacc_adr]
-        if self._w0 is not None:
-            out["omega0"][:N] = self._w0
+        out["d"][1:] = state[:, qpos_adr + lay.qadr]
+        out["d_dot"][1:] = state[:, qvel_adr + lay.vadr]
+        out["ground_disp"][1:] = state[:, qpos_adr + lay.g_qadr]
+        out["ground_vel"][1:] = state[:, qvel_adr + lay.g_vadr]
+        out["acc_abs"][:N] = sensordata[:, lay.acc_adr]
+        out["drift"][:N] = sensordata[:, lay.drift_adr]
+        out["ground_acc"][:N] = sensordata[:, lay.gacc_adr]
+        if ep.w0 is not None:
+            out["omega0"][:N] = ep.w0
         mujoco.mj_setState(m, d, state[-1], spec)
-        d.ctrl[self._drive_id] = self._slope[-1]
+        d.ctrl[lay.drive_id] = ep.slope[-1]
         self.k = self.nctrl
         self._final_sample(N, out)
         bad = ~np.isfinite(out["d"]) | (np.abs(out["d"]) > self.divergence_limit)
@@ -477,10 +617,7 @@ class ShearFrameSim:
             controller.reset(self.control_period)
         out = self._alloc(nctrl + 1)
         diagnostics: dict[str, np.ndarray] = {}
-        d = self.data
-        qadr, vadr, gq, gv = self._qadr, self._vadr, self._g_qadr, self._g_vadr
-        od, ov, ogd, ogv = out["d"], out["d_dot"], out["ground_disp"], out["ground_vel"]
-        oacc, odr, oga, oU, ow = out["acc_abs"], out["drift"], out["ground_acc"], out["U"], out["omega0"]
+        d, lay, kern = self.data, self.layout, self.kernel
         bar = None
         if progress:
             from tqdm import tqdm
@@ -490,47 +627,30 @@ class ShearFrameSim:
         N = nctrl + 1
         U = None
         k0 = self._run_compiled(controller, out, diagnostics, bar)
-        kern = self._kernel()
-        n, limit = self.n, self.divergence_limit
-        warn = d.warning.number
+        limit = self.divergence_limit
         for k in range(k0, nctrl):
-            dk = d.qpos[qadr]
-            vk = d.qvel[vadr]
+            dk = d.qpos[lay.qadr]
+            vk = d.qvel[lay.vadr]
             if controller is not None:
                 U = controller(k * self.control_period, dk, vk)
             Ua = None if U is None else np.asarray(U, float)
-            # check() only when something may be wrong (it returns None otherwise): the same result, cheaper
-            if (warn[_BADQACC] or warn[_BADCTRL] or not np.abs(dk).max() <= limit
-                    or (Ua is not None and not np.abs(Ua).max() <= _MAX_FORCE)):  # fmt: skip
+            # the rule only when its guard fires (it returns None otherwise): the same result, cheaper
+            if kern.needs_check(dk, limit) or (Ua is not None and not np.abs(Ua).max() <= MAX_FORCE):
                 divergence = self.check(U)
                 if divergence is not None:
                     N = k
                     break
-            od[k] = dk
-            ov[k] = vk
-            ogd[k] = d.qpos[gq]
-            ogv[k] = d.qvel[gv]
+            self._record_state(k, out)
             if controller is not None:
                 for key, val in controller.diagnostics().items():
                     arr = diagnostics.get(key)
                     if arr is None:
                         arr = diagnostics[key] = np.zeros((nctrl + 1,) + np.shape(val))
                     arr[k] = val
-            if kern is not None and (Ua is None or Ua.shape == (n,)):
-                smp = kern.advance(None if Ua is None else np.ascontiguousarray(Ua))
-                self.k += 1
-                oacc[k] = smp[:n]
-                odr[k] = smp[n : 2 * n]
-                oU[k] = smp[2 * n : 3 * n]
-                ow[k] = smp[3 * n : 4 * n]
-                oga[k] = smp[4 * n]
-            else:
-                smp = self.advance(U)
-                oacc[k] = smp["acc_abs"]
-                odr[k] = smp["drift"]
-                oga[k] = smp["ground_acc"]
-                oU[k] = smp["U"]
-                ow[k] = smp["omega0"]
+            if Ua is not None and Ua.shape != (self.n,):
+                raise ValueError(f"{name} returned forces of shape {Ua.shape}, expected ({self.n},)")
+            self._record_sample(k, out, kern.advance(self.episode, k, Ua))
+            self.k += 1
             if bar is not None:
                 bar.update(1)
         else:
@@ -538,7 +658,7 @@ class ShearFrameSim:
             if divergence is None:
                 self._final_sample(nctrl, out)
                 if controller is not None:  # the controller's view of the final state, for the logs
-                    U = controller(nctrl * self.control_period, d.qpos[qadr], d.qvel[vadr])
+                    U = controller(nctrl * self.control_period, d.qpos[lay.qadr], d.qvel[lay.vadr])
                     for key, val in controller.diagnostics().items():
                         if key in diagnostics:
                             diagnostics[key][nctrl] = val
@@ -549,39 +669,65 @@ class ShearFrameSim:
         return self._finish(out, N, diagnostics, divergence, name)
 
     def _run_compiled(self, controller, out, diagnostics, bar) -> int:
-        """Run what the compiled kernel can of a TSMC / DOBC+TSMC episode; return the first period left to
-        the Python loop (0 when the kernel does not apply, ``nctrl`` when it ran the whole episode)."""
-        from dobc_mj.physics.kernels import SimKernel
-
-        kern = self._kernel()
-        if kern is None or controller is None or not SimKernel.supports(controller):
+        """Run what a compiled kernel can of the episode (a controller offering a
+        :meth:`~dobc_mj.control.base.Controller.compiled_law`); return the first period left to the Python
+        loop (0 when no kernel applies, ``nctrl`` when it ran the whole episode)."""
+        kern = self.kernel
+        law = None if controller is None or not kern.compiled else controller.compiled_law()
+        if law is None:
             return 0
-        nctrl, n = self.nctrl, self.n
-        params = kern.tsmc_parameters(controller)
-        q = params[7].shape[1]
-        rows = {"s": np.zeros((nctrl + 1, n)), "U": np.zeros((nctrl + 1, n)), "omega0_hat": np.zeros((nctrl + 1, n)),
-                "xi_hat": np.zeros((nctrl + 1, q))}  # fmt: skip
+        nctrl = self.nctrl
+        rows = {key: np.zeros((nctrl + 1, width)) for key, width in law.rows.items()}
+        started, state = controller.export_state()
+        flag = np.array([1 if started else 0], np.int64)
         chunk = nctrl if bar is None else max(1, nctrl // 50)
         k = 0
         while k < nctrl:
             k1 = min(nctrl, k + chunk)
-            kd = kern.run_tsmc(controller, k, k1, out, rows, params, _MAX_FORCE)
+            kd = kern.run_law(law, self.episode, k, k1, self.divergence_limit, out, rows, state, flag)
             if bar is not None:
                 bar.update(kd - k)
             k = kd
             if kd < k1:
                 break
-        if k > 0:  # the diagnostics TSMCController.diagnostics() would have logged, in its key order
-            from dobc_mj.control.tsmc import tsmc_control
-
-            parts = tsmc_control(out["d"][:k], out["d_dot"][:k], rows["omega0_hat"][:k], controller.structure,
-                                 controller.gains)  # fmt: skip
-            for key in ("s", "U", "U0", "U1", "U2", "omega0_hat", "xi_hat"):
-                if key == "xi_hat" and controller.observer is None:
-                    continue
+        self.k = k
+        if k > 0:  # leave the controller, and the logs, as its own calls would have
+            last = {key: arr[k - 1].copy() for key, arr in rows.items()}
+            last["x"] = np.concatenate((out["d"][k - 1], out["d_dot"][k - 1]))
+            controller.import_state(bool(flag[0]), state, last)
+            parts = controller.compiled_diagnostics(out["d"][:k], out["d_dot"][:k], {key: arr[:k] for key, arr in rows.items()})
+            for key, val in parts.items():
                 arr = rows.get(key)
                 if arr is None:
-                    arr = np.zeros((nctrl + 1, n))
-                    arr[:k] = getattr(parts, key)
+                    arr = np.zeros((nctrl + 1,) + np.shape(val)[1:])
+                    arr[:k] = val
                 diagnostics[key] = arr
         return k
+
+
+def model_matrices(model: mujoco.MjModel, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """M, C, K of the storey DOFs read back from a compiled model.
+
+    M from ``mj_fullM``; K and C as the response of ``qfrc_passive`` to unit storey displacements and
+    velocities (the passive forces are linear, so this is exact to round-off).
+    """
+    data = mujoco.MjData(model)
+    lay = Layout.of(model, n)
+    adr, qadr = lay.vadr, lay.qadr
+    mujoco.mj_forward(model, data)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    M = full[np.ix_(adr, adr)]
+    K = np.zeros((n, n))
+    C = np.zeros((n, n))
+    for j in range(n):
+        data.qpos[:] = 0
+        data.qvel[:] = 0
+        data.qpos[qadr[j]] = 1.0
+        mujoco.mj_forward(model, data)
+        K[:, j] = -data.qfrc_passive[adr]
+        data.qpos[:] = 0
+        data.qvel[adr[j]] = 1.0
+        mujoco.mj_forward(model, data)
+        C[:, j] = -data.qfrc_passive[adr]
+    return M, C, K
