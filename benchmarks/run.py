@@ -33,7 +33,9 @@ import mujoco  # noqa: E402
 import mujoco.rollout  # noqa: E402
 
 import dobc_mj.envs  # noqa: E402,F401  (registers the env ids)
-from dobc_mj import fast, library_versions  # noqa: E402
+from dobc_mj import library_versions  # noqa: E402
+from dobc_mj.physics import kernels  # noqa: E402
+from dobc_mj.physics.batch import run_batch  # noqa: E402
 from dobc_mj.control.registry import make_controller  # noqa: E402
 from dobc_mj.model.disturbance import PAPER_V, PAPER_W, DEFAULT_XI0, Exosystem, paper_exosystem  # noqa: E402
 from dobc_mj.model.ground_motion import load_record  # noqa: E402
@@ -66,20 +68,6 @@ def best_of(fn, repeat: int, warmup: int = 1) -> dict:
         fn()
         times.append(time.perf_counter() - t0)
     return {"best": min(times), "median": statistics.median(times), "runs": times}
-
-
-@contextlib.contextmanager
-def python_paths():
-    """Disable the compiled kernels (for the "Python path" rows); new ShearFrameSims made inside use none."""
-    saved = fast._STATE.get("ok", "unset")
-    fast._STATE["ok"] = None
-    try:
-        yield
-    finally:
-        if saved == "unset":
-            fast._STATE.pop("ok", None)
-        else:
-            fast._STATE["ok"] = saved
 
 
 # ------------------------------------------------------------------------------------------ scenarios
@@ -127,10 +115,8 @@ def bench_episode(motion, exo, repeat: int) -> dict:
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state0 = np.zeros(mujoco.mj_stateSize(m, spec))
     mujoco.mj_getState(m, d, state0, spec)
-    cspec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
-    control = np.zeros((1, steps, m.nu + m.nv))
-    control[0, :, sim._drive_id] = sim._slope
-    control[0][:, m.nu + sim._vadr] = sim._w0
+    control, cspec = sim.episode.rollout_controls(m, sim.layout)
+    control = control[None]
     data = [mujoco.MjData(m)]
     floor = best_of(lambda: mujoco.rollout.rollout(m, data, state0, control, control_spec=cspec), repeat)
     out["floor"] = floor | {"us_per_step": floor["best"] / steps * 1e6}
@@ -147,12 +133,11 @@ def bench_episode(motion, exo, repeat: int) -> dict:
         res["r"] = sim.run_record(motion, controller=ctrl, exosystem=exo)
 
     cl = best_of(closed, repeat)
-    out["closed_loop"] = cl | {"us_per_step": cl["best"] / steps * 1e6, "compiled": fast.available(),
+    out["closed_loop"] = cl | {"us_per_step": cl["best"] / steps * 1e6, "compiled": sim.kernel.compiled,
                                "max_abs_d_m": float(np.abs(res["r"].d).max())}  # fmt: skip
-    with python_paths():
-        sim_py = ShearFrameSim(building)
-        py = best_of(lambda: sim_py.run_record(motion, controller=ctrl, exosystem=exo), max(1, repeat // 2))
-        ref_r = sim_py.run_record(motion, controller=ctrl, exosystem=exo)
+    sim_py = ShearFrameSim(building, compiled=False)  # the plain-Python step, the controller called each period
+    py = best_of(lambda: sim_py.run_record(motion, controller=ctrl, exosystem=exo), max(1, repeat // 2))
+    ref_r = sim_py.run_record(motion, controller=ctrl, exosystem=exo)
     out["closed_loop_python_path"] = py | {"us_per_step": py["best"] / steps * 1e6}
     r = res["r"]
     out["compiled_vs_python_path"] = {
@@ -189,9 +174,7 @@ def bench_env(nsteps: int, repeat: int) -> dict:
         "InvertedPendulum-v5": (lambda: gymnasium.make("InvertedPendulum-v5"), np.zeros(1)),
     }
     envs_ = {k: (make(), act) for k, (make, act) in cases.items()}
-    py_env = gymnasium.make("dobc_mj/ShearFrame-v0", control_period=1e-3)
-    for sim in py_env.unwrapped._sims.values():  # its one simulation, without the compiled kernels
-        sim._fast_kernel = None
+    py_env = gymnasium.make("dobc_mj/ShearFrame-v0", control_period=1e-3, compiled=False)
     envs_["ShearFrame-v0 (control_period=1 ms), Python path"] = (py_env, np.zeros(4))
     for name, (env, act) in envs_.items():
         _env_rate(env, min(nsteps, 2000), act)  # warm-up
@@ -216,7 +199,7 @@ def bench_batch(motion, exo, nsim: int, repeat: int, floor_us: float) -> dict:
     for nthread in sorted({1, min(2, os.cpu_count() or 1)}):
         results = []
         for _ in range(repeat):
-            results.append(fast.run_batch(plants, a, make_controller("dobc-tsmc", building), exosystem=exo,
+            results.append(run_batch(plants, a, make_controller("dobc-tsmc", building), exosystem=exo,
                                           nthread=nthread))  # fmt: skip
         best = min(r.wall_time for r in results)
         res = results[-1]
@@ -440,9 +423,9 @@ def main(argv=None) -> int:
     motion = record.truncated(5.0) if args.quick else record
     peer_motion = record.truncated(2.0 if args.quick else 10.0)
     exo = paper_exosystem()
-    if not fast.available():
+    if not kernels.available():
         print("note: the compiled kernels are not available (numba missing or DOBC_MJ_NO_JIT set): Python paths")
-    R: dict = {"machine": machine(), "quick": args.quick, "repeat": repeat, "compiled": fast.available(),
+    R: dict = {"machine": machine(), "quick": args.quick, "repeat": repeat, "compiled": kernels.available(),
                "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}  # fmt: skip
     t_all = time.perf_counter()
     if only & {1, 2, 3}:

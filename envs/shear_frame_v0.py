@@ -19,6 +19,7 @@ import numpy as np
 from gymnasium import spaces
 
 from dobc_mj.control.base import Controller
+from dobc_mj.control.registry import make_controller
 from dobc_mj.model.disturbance import Exosystem, paper_exosystem
 from dobc_mj.model.ground_motion import DEFAULT_RECORD, G, GroundMotion, load_record
 from dobc_mj.physics.mjcf import scene_xml
@@ -531,7 +532,7 @@ def _nonnegative(name: str, value) -> float:
 
 
 def run_episode(
-    env: gymnasium.Env, controller: Controller, seed: int | None = None, options: dict | None = None
+    env: gymnasium.Env, controller: Controller | str, seed: int | None = None, options: dict | None = None
 ) -> dict[str, Any]:
     """Drive ``env`` with ``controller`` for one episode and return the trajectory.
 
@@ -543,7 +544,9 @@ def run_episode(
     ----------
     env : gymnasium.Env
         A ``ShearFrameEnv``, possibly wrapped (``gymnasium.make``).
-    controller : Controller
+    controller : Controller or str
+        A controller, or a registered name (:func:`dobc_mj.control.registry.make_controller`, designed on the
+        env's nominal structure).
     seed : int, optional
     options : dict, optional
         Reset options (see :data:`RESET_OPTIONS`).
@@ -560,6 +563,8 @@ def run_episode(
     base = env.unwrapped
     if not isinstance(base, ShearFrameEnv):
         raise ValueError(f"run_episode needs a ShearFrameEnv, got {type(base).__name__}")
+    if isinstance(controller, str):
+        controller = make_controller(controller, base.structure)
     n, F = base.n, base.force_limit
     controller.reset(base.control_period)
     obs, info = env.reset(seed=seed, options=options)

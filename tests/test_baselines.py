@@ -10,6 +10,7 @@ import types
 import numpy as np
 import pytest
 import scipy.linalg
+from oracle import exact_step
 import scipy.signal
 
 from dobc_mj.model.ground_motion import record_path
@@ -52,25 +53,8 @@ class ExactPlant:
     """z = [x; ξ] with ż = [[A, BV], [0, W]] z + [B; 0] U + [B Bω; 0] ω1, exact for ZOH U and FOH ω1."""
 
     def __init__(self, structure, h=DT, W=None, V=None):
-        A, B = structure.state_space()
-        n = structure.n
-        q = 0 if W is None else W.shape[0]
-        nz = 2 * n + q
-        F = np.zeros((nz, nz))
-        F[: 2 * n, : 2 * n] = A
-        if q:
-            F[: 2 * n, 2 * n :] = B @ V
-            F[2 * n :, 2 * n :] = W
-        big = np.zeros((nz + n + 2, nz + n + 2))
-        big[:nz, :nz] = F
-        big[: 2 * n, nz : nz + n] = B
-        big[: 2 * n, nz + n] = (B @ structure.B_omega)[:, 0]
-        big[nz + n, nz + n + 1] = 1.0 / h
-        E = scipy.linalg.expm(big * h)
-        self.Phi, self.Gu = E[:nz, :nz], E[:nz, nz : nz + n]
-        self.G1 = E[:nz, nz + n + 1]
-        self.G0 = E[:nz, nz + n] - self.G1
-        self.n, self.q, self.h = n, q, h
+        self.Phi, self.Gu, self.G0, self.G1 = exact_step(structure, h, W, V)
+        self.n, self.q, self.h = structure.n, 0 if W is None else W.shape[0], h
 
     def run(self, controller, t_end, quake=True, xi0=None, x0=None):
         n, h = self.n, self.h
@@ -248,9 +232,7 @@ def test_hinf_with_a_given_gamma_is_gentler(building, hinf):
 
 
 def _zoh(building, h=DT):
-    A, B = building.state_space()
-    E = scipy.linalg.expm(np.block([[A, B], [np.zeros((4, 12))]]) * h)
-    return E[:8, :8], E[:8, 8:]
+    return exact_step(building, h)[:2]
 
 
 @pytest.mark.parametrize("name", ["lqr", "hinf"])

@@ -18,9 +18,11 @@ def test_dobc_tsmc_mujoco_equals_exact_reference(paper, elcentro):
     res = sim.run(a, controller=make_controller("dobc-tsmc", paper), exosystem=exo)
     ref = simulate_reference(paper, -a, sim.h, controller=make_controller("dobc-tsmc", paper), exosystem=exo)
     assert not res.diverged
+    # Measured: 1.2e-6 (storey 1) … 2e-7 relative RMS on d, 8.8e-6 of the peak on U — the O(h²) error of
+    # sampling ω0 mid-step; the bounds leave a 4× regression margin.
     err = relative_rms_error(res.d, ref.d)
-    assert np.all(err <= 1e-3), err
-    assert np.max(np.abs(res.U - ref.U)) <= 1e-3 * np.max(np.abs(ref.U))
+    assert np.all(err <= 5e-6), err
+    assert np.max(np.abs(res.U - ref.U)) <= 4e-5 * np.max(np.abs(ref.U))
     # The controller does what the paper says on the nominal plant: storey 4 is strongly attenuated.
     unc = sim.run(a, exosystem=exo)
     assert np.max(np.abs(res.d[:, 3])) < 0.2 * np.max(np.abs(unc.d[:, 3]))
@@ -61,7 +63,7 @@ def test_dobc_tsmc_through_the_env_reproduces_the_paper_job(paper, elcentro):
 
     import dobc_mj.envs  # noqa: F401  (registers the env ids)
     from dobc_mj.envs.shear_frame_v0 import run_episode
-    from dobc_mj.jobs.paper import PaperConfig, _metrics_row, PaperCase
+    from dobc_mj.jobs.paper import PaperCase, metrics_row
 
     motion = elcentro.truncated(4.0)
     for factor, which in ((0.0, "MCK"), (0.5, "KC")):
@@ -69,7 +71,7 @@ def test_dobc_tsmc_through_the_env_reproduces_the_paper_job(paper, elcentro):
         sim = ShearFrameSim(plant)
         direct = sim.run_record(motion, controller=make_controller("dobc-tsmc", paper), exosystem=paper_exosystem())
         unc = sim.run_record(motion, exosystem=paper_exosystem())
-        row = _metrics_row(PaperCase("x", "x", factor, which, plant, unc, direct))
+        row = metrics_row(PaperCase("x", "x", factor, which, plant, unc, direct))
         # A force limit far above what the controller asks (22 MN): the env must not saturate it.
         env = gymnasium.make("dobc_mj/ShearFrame-v0", record="elcentro", duration=4.0, control_period=1e-3,
                              disturbance=True, force_limit=1e9, perturbation=factor, perturbation_which=which)
@@ -79,4 +81,3 @@ def test_dobc_tsmc_through_the_env_reproduces_the_paper_job(paper, elcentro):
         np.testing.assert_allclose(ep["d"], direct.d, rtol=0, atol=1e-9)
         np.testing.assert_allclose(np.max(np.abs(ep["d"]), axis=0), row["controlled"]["peak_d"], rtol=1e-6)
         np.testing.assert_allclose(np.max(np.abs(ep["U"]), axis=0), row["controlled"]["peak_U"], rtol=1e-6)
-    assert PaperConfig().control_period == 1e-3

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from dobc_mj.physics.mjcf import building_xml, paper_mjcf_path, paper_scene_path, scene_xml, write_paper_files
+from dobc_mj.physics.mjcf import building_xml, paper_mjcf_path, paper_scene_path, write_paper_files
 from dobc_mj.physics.simulation import model_matrices
 from dobc_mj.model.structure import Structure, shear_building
 
@@ -121,7 +121,21 @@ def test_force_limit_clamps_the_actuator(paper):
 
 
 def test_scene_does_not_change_dynamics(paper):
-    a = mujoco.MjModel.from_xml_string(building_xml(paper))
-    b = mujoco.MjModel.from_xml_path(str(paper_scene_path()))
-    assert a.nv == b.nv and a.nu == b.nu
-    assert scene_xml().count("contype=\"0\"") == 1
+    """The building alone and inside its scene, driven by the same ground and forces: the same states."""
+    models = [mujoco.MjModel.from_xml_string(building_xml(paper)), mujoco.MjModel.from_xml_path(str(paper_scene_path()))]
+    datas = [mujoco.MjData(m) for m in models]
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        slope, forces = rng.normal(0, 50.0), rng.normal(0, 1e6, 4)
+        for m, d in zip(models, datas):
+            d.ctrl[m.actuator("ground_drive").id] = slope
+            for i in range(4):
+                d.ctrl[m.actuator(f"u_{i + 1}").id] = forces[i]
+            mujoco.mj_step(m, d)
+    (ma, da), (mb, db) = zip(models, datas)
+    for name in ["ground_joint"] + [f"x_{i + 1}" for i in range(4)]:
+        qa, qb = da.qpos[ma.joint(name).qposadr[0]], db.qpos[mb.joint(name).qposadr[0]]
+        va, vb = da.qvel[ma.joint(name).dofadr[0]], db.qvel[mb.joint(name).dofadr[0]]
+        assert (qa, va) == (qb, vb), name
+    assert abs(da.qpos[ma.joint("x_4").qposadr[0]]) > 1e-4  # the building did move
+    assert all(w.number == 0 for w in db.warning)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import scipy.integrate
 import scipy.linalg
+from oracle import exact_step
 
 from dobc_mj.model.ground_motion import record_path
 from dobc_mj.model.disturbance import PAPER_V, PAPER_W
@@ -44,24 +45,11 @@ def placed_gain():
 
 # --------------------------------------------------------------------------------------- exact plant
 def plant_step_matrices(h):
-    """z = [x; ξ] (eq. (3) + exosystem), exact over h for ZOH U and FOH ω1.
+    """z = [x; ξ] (eq. (3) + exosystem), exact over h for ZOH U and FOH ω1 (the tests' oracle).
 
     z⁺ = Φ z + Γ_U U + Γ0 ω_k + Γ1 ω_{k+1}.
     """
-    nz = 2 * N + Q
-    Fz = np.zeros((nz, nz))
-    Fz[: 2 * N, : 2 * N] = A
-    Fz[: 2 * N, 2 * N :] = B @ PAPER_V
-    Fz[2 * N :, 2 * N :] = PAPER_W
-    m = nz + N + 2
-    Z = np.zeros((m, m))
-    Z[:nz, :nz] = Fz
-    Z[: 2 * N, nz : nz + N] = B
-    Z[: 2 * N, nz + N] = (B @ BW)[:, 0]
-    Z[nz + N, nz + N + 1] = 1.0 / h
-    E = scipy.linalg.expm(Z * h)
-    Ga, Gb = E[:nz, nz + N], E[:nz, nz + N + 1]
-    return E[:nz, :nz], E[:nz, nz : nz + N], Ga - Gb, Gb
+    return exact_step(STRUCT, h, PAPER_W, PAPER_V)
 
 
 def simulate(L, h, t_end, omega1=None, hold="hermite", xi0=XI0):

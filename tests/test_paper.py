@@ -32,7 +32,7 @@ def test_every_output_file_exists(paper_run):
     for r in summary["recordings"]:
         assert r.endswith(".rrd") and (rec / r.split("/")[-1]).stat().st_size > 1000
     assert len(summary["cases"]) == 7
-    assert summary["versions"]["mujoco"].startswith("4.0")
+    assert set(summary["versions"]) >= {"python", "mujoco", "numpy", "dobc-mj"}  # provenance recorded
     assert summary["config"]["duration"] == 3.0 and summary["record"]["name"] == "elcentro"
 
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-import scipy.linalg
+from oracle import exact_step
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
@@ -305,19 +305,9 @@ def test_closed_loop_converges_to_zero(case):
 
 # --------------------------------------------------------------------------- sampled controller class
 def _zoh(structure: Structure, dt: float, exo=None):
-    """Exact zero-order-hold discretisation of plant (3) (+ exosystem ξ̇ = Wξ feeding ω0 = Vξ)."""
-    A, B = structure.state_space()
-    n = structure.n
-    q = 0 if exo is None else exo.W.shape[0]
-    m = 2 * n + q
-    Z = np.zeros((m + n, m + n))
-    Z[: 2 * n, : 2 * n] = A
-    Z[: 2 * n, m:] = B
-    if exo is not None:
-        Z[: 2 * n, 2 * n : m] = B @ exo.V
-        Z[2 * n : m, 2 * n : m] = exo.W
-    E = scipy.linalg.expm(Z * dt)
-    return E[:m, :m], E[:m, m:]
+    """Exact zero-order-hold discretisation of plant (3) (+ exosystem ξ̇ = Wξ feeding ω0 = Vξ): (Φ, Γ_U)."""
+    W, V = (None, None) if exo is None else (exo.W, exo.V)
+    return exact_step(structure, dt, W, V)[:2]
 
 
 def _run(ctl, structure, z0, dt, steps, exo=None):

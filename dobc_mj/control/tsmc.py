@@ -337,10 +337,6 @@ class TSMCController(Controller):
         self._U = np.zeros(n)
         self._U_held = self._U
 
-    @property
-    def has_observer(self) -> bool:
-        return self.observer is not None or self.observer_design is not None
-
     def reset(self, dt: float) -> None:
         super().reset(dt)
         if self.observer_design is not None:

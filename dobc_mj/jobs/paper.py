@@ -18,7 +18,7 @@ import dataclasses
 import json
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +32,7 @@ from dobc_mj.model.structure import Structure, paper_building
 from dobc_mj.model.units import G
 from dobc_mj.viz.figures import paper_figures, save_figure
 
-__all__ = ["PaperConfig", "PaperCase", "run_paper", "CLAIM_THRESHOLDS"]
+__all__ = ["PaperConfig", "PaperCase", "run_paper", "metrics_row", "CLAIM_THRESHOLDS"]
 
 #: What the report counts as the paper's qualitative words, made measurable (documented in the report).
 CLAIM_THRESHOLDS = {
@@ -107,7 +107,6 @@ class PaperCase:
     plant: Structure
     uncontrolled: SimResult
     controlled: SimResult
-    metrics: dict = field(default_factory=dict)
 
 
 def _cases(config: PaperConfig) -> list[tuple[str, str, float, str]]:
@@ -266,7 +265,7 @@ def _observer_quality(res: SimResult) -> dict:
     }
 
 
-def _metrics_row(case: PaperCase) -> dict:
+def metrics_row(case: PaperCase) -> dict:
     m_u = response_metrics(case.uncontrolled)
     m_c = response_metrics(case.controlled)
     row = {"uncontrolled": m_u.as_dict(), "controlled": m_c.as_dict()}
@@ -420,13 +419,16 @@ def _report(summary: dict, figures: dict[str, str]) -> str:
         for c in failing:
             d = c["divergence"]
             lines.append(f"* **{c['label']}**: diverged at t = {d['time']:.3f} s on storey {d['storey']} — {d['reason']}.")
-        lines += [
-            "",
-            "U0 of (14) cancels the *nominal* C ḋ + K d. When the plant is softer than the model (−25 % on K, C), "
-            "the residual (K_nom − K) d acts as a negative stiffness of 0.25 K, far larger than what the reaching "
-            "law's gains (K1, K2 ≈ 3–6 s⁻²) can restore, so the closed loop is unstable.",
-            "",
-        ]
+        lines.append("")
+        softer = sorted({-c["factor"] for c in failing if c["factor"] < 0 and "K" in c["reading"]})
+        if softer:  # the mechanism of these cases, stated only for the cases it explains
+            share = " / ".join(f"{f:.0%}" for f in softer)
+            lines += [
+                f"U0 of (14) cancels the *nominal* C ḋ + K d. Where the plant's K is softer than the model's (by {share} "
+                f"here), the residual (K_nom − K) d acts as a negative stiffness of {share} of K, which the reaching "
+                "law's gains (K1, K2 ≈ 3–6 s⁻²) are too small to restore.",
+                "",
+            ]
     if summary.get("robustness_map"):
         rm = summary["robustness_map"]
         readings = list(dict.fromkeys(r["reading"] for r in rm))
@@ -517,7 +519,7 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
     robustness = _robustness_map(config, cases, motion, progress) if config.sweep else []
     by_key = {c.key: c for c in cases}
     nom = by_key["nominal"]
-    rows = {c.key: {"label": c.label, "factor": c.factor, "reading": c.reading} | _metrics_row(c) for c in cases}
+    rows = {c.key: {"label": c.label, "factor": c.factor, "reading": c.reading} | metrics_row(c) for c in cases}
     th2 = _theorem2(nom, design, motion) if not nom.controlled.diverged else {}
     obs = _observer_quality(nom.controlled)
     chat = _chattering_fraction(nom.controlled.U, config.control_period, CLAIM_THRESHOLDS["chattering_cutoff_hz"])

@@ -234,13 +234,6 @@ class GroundMotion:
         float or ndarray, m/s²
             Same shape as ``t``.
         """
-        if isinstance(t, (float, int)) and 0 <= t <= self.t[-1]:  # fast scalar path (simulation sub-steps)
-            tk = self.t
-            k = min(int(t / self.dt), tk.size - 2)
-            k -= t < tk[k]  # t[k] is k*dt only to round-off
-            k += t > tk[k + 1]
-            w = (t - tk[k]) / (tk[k + 1] - tk[k])
-            return float((1.0 - w) * self.acceleration[k] + w * self.acceleration[k + 1])
         tt = np.asarray(t, dtype=float)
         if np.any(np.isnan(tt)):
             raise ValueError(f"{self.name}: ground acceleration requested at a NaN time")
