@@ -8,17 +8,22 @@ never parses arguments.
 from __future__ import annotations
 
 import argparse
-import json
+import math
 import os
 import re
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
+from dobc_mj.atomic import check_output_file, check_output_folder, write_json, write_text
+
 from dobc_mj.control.observer_design import (
     DEFAULT_MARGIN,
     INTERPRETATIONS,
     ObserverDesignError,
+    SolverUnavailableError,
     compare_designs,
     design_observer_gain,
     paper_observer_design,
@@ -31,7 +36,7 @@ from dobc_mj.evaluation.compare import (
     PERTURBATION_PRESETS,
     divergence_counts,
     format_table,
-    jsonable,
+    output_paths,
     parse_perturbation,
     run_suite,
     summarize,
@@ -41,7 +46,7 @@ from dobc_mj.jobs.paper import PaperConfig, run_paper
 from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
 from dobc_mj.model.ground_motion import list_records, load_record
 from dobc_mj.model.structure import paper_building
-from dobc_mj.physics.simulation import ShearFrameSim
+from dobc_mj.physics.simulation import DEFAULT_TIMESTEP, ShearFrameSim
 from dobc_mj.physics.validate import format_validation, validate
 from dobc_mj.viz.figures import save_compare_figure
 from dobc_mj.viz.replay import EXAGGERATION, save_run
@@ -49,13 +54,71 @@ from dobc_mj.viz.replay import EXAGGERATION, save_run
 __all__ = ["main", "build_parser"]
 
 
+# ---------------------------------------------------------------------------------------------- argument checks
+#: Most physics steps one run may take (duration / timestep): the arrays of a run grow with it (~1 GB here).
+MAX_PHYSICS_STEPS = 5_000_000
+
+
+def _finite_positive(option: str, value, *, unit: str = "") -> float | None:
+    """``value`` as a float > 0 and finite (None stays None), else ValueError naming ``option``."""
+    if value is None:
+        return None
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{option} must be a finite number > 0{f' ({unit})' if unit else ''}, got {value!r}")
+    return v
+
+
+def _timing(timestep, control_period, duration=None) -> None:
+    """The physics step, the control period (a whole multiple of the step) and the run length, checked."""
+    h = _finite_positive("--timestep", timestep, unit="s")
+    dc = _finite_positive("--control-period", control_period, unit="s")
+    if dc is not None:
+        sub = round(dc / h)
+        if sub < 1 or abs(sub * h - dc) > 1e-9 * dc:
+            raise ValueError(f"--control-period {dc:g} s must be a whole multiple (1, 2, ...) of --timestep {h:g} s")
+    if duration is not None and duration / h > MAX_PHYSICS_STEPS:
+        raise ValueError(f"{duration:g} s at --timestep {h:g} s is {duration / h:.3g} physics steps; at most "
+                         f"{MAX_PHYSICS_STEPS:,} are allowed (pass a larger --timestep or a shorter --duration)")
+
+
+def _record(record, duration):
+    """The ground motion of ``--record``, truncated to ``--duration`` (> 0) when given."""
+    duration = _finite_positive("--duration", duration, unit="s")
+    if not str(record).strip():
+        raise ValueError("--record: empty name; pass a shipped record name or a file")
+    motion = load_record(record)
+    if duration is not None:
+        motion = motion.truncated(duration)
+    return motion
+
+
+def _output_file(option: str, path, *, suffix: str | None = None) -> Path | None:
+    return None if path is None else check_output_file(path, option, suffix=suffix)
+
+
+def _output_folder(option: str, path) -> Path | None:
+    return None if path is None else check_output_folder(path, option)
+
+
+def _xi0(text: str) -> tuple[float, ...]:
+    try:
+        xi0 = tuple(float(x) for x in str(text).split(","))
+    except ValueError:
+        raise ValueError(f"--xi0 must be comma-separated numbers, got {text!r}") from None
+    if not all(math.isfinite(x) for x in xi0):
+        raise ValueError(f"--xi0 must be finite numbers, got {text!r}")
+    try:
+        paper_exosystem(np.asarray(xi0))
+    except ValueError as exc:
+        raise ValueError(f"--xi0 {text!r}: {exc}") from None
+    return xi0
+
+
 # ---------------------------------------------------------------------------------------------- records, validate
 def _write_json(path: str | None, payload: dict) -> None:
     if path:
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(payload, indent=2, default=float) + "\n")
-        print(f"wrote {p}")
+        print(f"wrote {write_json(path, payload, default=float)}")
 
 
 def _cmd_records(args) -> int:
@@ -69,12 +132,13 @@ def _cmd_records(args) -> int:
 
 
 def _cmd_validate(args) -> int:
-    motion = load_record(args.record)
-    if args.duration:
-        motion = motion.truncated(args.duration)
+    _timing(args.timestep, None)
+    json_path = _output_file("--json", args.json)
+    motion = _record(args.record, args.duration)
+    _timing(args.timestep, None, motion.duration)
     v = validate(motion=motion, timestep=args.timestep)
     print(format_validation(v))
-    _write_json(args.json, v)
+    _write_json(json_path, v)
     ok = v["max_rel_rms_error"] <= 1e-4 and max(v["matrix_rel_error"].values()) <= 1e-9
     if not ok:
         print("VALIDATION FAILED: relative RMS error > 1e-4 or a matrix error > 1e-9", file=sys.stderr)
@@ -88,7 +152,7 @@ def add_paper_parser(subparsers):
         "paper",
         help="the main job: the paper's simulation section in MuJoCo, with figures, report and replays",
         description="Uncontrolled and DOBC+TSMC runs of the paper's building under El Centro, nominal and with "
-        "the plant perturbed by -25 %% and +50 %% (M, C, K / K, C / M); writes figures equivalent to Fig. 1-5, "
+        "the plant perturbed by -25 % and +50 % (M, C, K / K, C / M); writes figures equivalent to Fig. 1-5, "
         "report.md (claim -> measured -> verdict), summary.json and Rerun replays.",
     )
     p.add_argument("--record", default="elcentro", metavar="NAME|PATH", help="ground motion (default elcentro)")
@@ -109,15 +173,19 @@ def add_paper_parser(subparsers):
 
 
 def _cmd_paper(args) -> int:
-    try:
-        xi0 = tuple(float(x) for x in args.xi0.split(","))
-    except ValueError:
-        raise ValueError(f"--xi0 must be comma-separated numbers, got {args.xi0!r}") from None
+    xi0 = _xi0(args.xi0)
+    _timing(args.timestep, args.control_period)
+    _finite_positive("--force-limit", args.force_limit, unit="N")
+    out = _output_folder("-o/--output", args.output)
+    if not args.no_replays:
+        _output_folder("--recordings", args.recordings)
+    json_path = _output_file("--json", args.json)
+    motion = _record(args.record, args.duration)
+    _timing(args.timestep, args.control_period, motion.duration)
     config = PaperConfig(record=args.record, duration=args.duration, timestep=args.timestep,
                          control_period=args.control_period, observer=args.observer, xi0=xi0,
                          force_limit=args.force_limit, replays=not args.no_replays,
                          **({"sweep": ()} if args.no_sweep else {}))
-    out = Path(args.output)
     print(f"dobc-mj paper: writing into {out.resolve()}")
     summary = run_paper(config, out, recordings=args.recordings, progress=True)
     print()
@@ -126,13 +194,18 @@ def _cmd_paper(args) -> int:
     print()
     print(f"report:  {out / 'report.md'}")
     print(f"summary: {out / 'summary.json'}")
-    print(f"figures: {', '.join(str(out / f) for f in summary['figures'].values())}")
+    if summary["figures"]:
+        print(f"figures: {', '.join(str(out / f) for f in summary['figures'].values())}")
     for r in summary.get("recordings", []):
         print(f"replay:  rerun {r}")
     print(f"done in {summary['wall_time_s']:.1f} s")
-    if args.json:
-        Path(args.json).write_text((out / "summary.json").read_text())
-    return 0
+    if json_path is not None:
+        write_text(json_path, (out / "summary.json").read_text())
+        print(f"wrote {json_path}")
+    for extra, why in summary["failed_extras"].items():
+        print(f"dobc-mj paper: error: the {extra} could not be written ({why}); the results are in {out}",
+              file=sys.stderr)
+    return EXIT_ERROR if summary["failed_extras"] else 0
 
 
 
@@ -171,14 +244,17 @@ def _run_design_observer(args) -> int:
     try:
         theta = [float(t) for t in str(args.theta).split(",") if t.strip()]
     except ValueError:
-        print(f"error: --theta must be comma-separated numbers, got {args.theta!r}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--theta must be comma-separated numbers, got {args.theta!r}") from None
+    _finite_positive("--margin", args.margin)
+    json_path = _output_file("--json", args.json)
     try:
         ours = design_observer_gain(
             Theta=theta, interpretation=args.interpretation, margin=args.margin, solver=args.solver
         )
-    except (ObserverDesignError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (ValueError, SolverUnavailableError):  # bad arguments (Theta, margin, solver): exit 2 through main
+        raise
+    except ObserverDesignError as exc:  # the LMIs have no solution or the certificate fails: the result fails
+        print(f"dobc-mj design-observer: the design fails: {exc}", file=sys.stderr)
         return 1
     paper = paper_observer_design(interpretation=args.interpretation)
     cmp_ = compare_designs(ours, paper)
@@ -187,9 +263,9 @@ def _run_design_observer(args) -> int:
     print(paper.summary())
     print()
     print(cmp_.table())
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"ours": ours.to_dict(), "paper": paper.to_dict(), "comparison": cmp_.to_dict()}, fh, indent=2)
+    if json_path is not None:
+        write_json(json_path, {"ours": ours.to_dict(), "paper": paper.to_dict(), "comparison": cmp_.to_dict()})
+        print(f"wrote {json_path}")
     return 0 if ours.certificate.holds and paper.certificate.holds else 1
 
 
@@ -205,34 +281,51 @@ def _csv_list(text: str, what: str) -> list[str]:
 def _cmd_compare(args) -> int:
     names = controller_names()
     ctrls = names if args.controllers.strip().lower() == "all" else _csv_list(args.controllers, "controllers")
+    unknown = [c for c in ctrls if c not in names]
+    if unknown:
+        raise ValueError(f"--controllers: unknown {', '.join(map(repr, unknown))}; expected some of {', '.join(names)}")
     pert_items = _csv_list(args.perturbations, "perturbations")
     perts = []
     for item in pert_items:
-        perts += list(PERTURBATION_PRESETS.values()) if item.lower() == "all" else [parse_perturbation(item)]
+        try:
+            perts += list(PERTURBATION_PRESETS.values()) if item.lower() == "all" else [parse_perturbation(item)]
+        except ValueError as exc:
+            raise ValueError(f"--perturbations: {exc}") from None
     perts = list(dict.fromkeys(perts))
     try:
         scales = [float(s) for s in _csv_list(args.scales, "scales")]
     except ValueError as exc:
         raise ValueError(f"--scales must be a comma list of numbers, got {args.scales!r}") from exc
+    if not all(math.isfinite(s) for s in scales):
+        raise ValueError(f"--scales must be finite numbers, got {args.scales!r}")
+    _finite_positive("--duration", args.duration, unit="s")
+    _timing(args.timestep, args.control_period)
+    _finite_positive("--force-limit", args.force_limit, unit="N")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    out = _output_folder("-o/--output", args.output)
+    json_path = _output_file("--json", args.json)
+    records = _csv_list(args.records, "records")
+    for r in records:
+        motion = _record(r, args.duration)
+        _timing(args.timestep, args.control_period, motion.duration)
     start = time.perf_counter()
-    rows = run_suite(ctrls, _csv_list(args.records, "records"), scales, perts, duration=args.duration,
+    rows = run_suite(ctrls, records, scales, perts, duration=args.duration,
                      workers=args.workers, progress=not args.no_progress, disturbance=not args.no_disturbance,
                      timestep=args.timestep, control_period=args.control_period,
                      force_limit=args.force_limit)  # fmt: skip
     elapsed = time.perf_counter() - start
-    paths = write_outputs(rows, args.output, figure=save_compare_figure)
     print(format_table(rows))
     counts = divergence_counts(rows)
     print(f"\n{len(rows)} runs in {elapsed:.1f} s; divergences: {', '.join(f'{c} {n}' for c, n in counts.items())}")
+    if json_path is not None:  # the results, before the figure (an extra) can fail
+        payload = {"rows": rows, "summary": summarize(rows), "divergences": counts,
+                   "files": {k: str(v) for k, v in output_paths(out).items()}, "elapsed_s": elapsed}  # fmt: skip
+        write_json(json_path, payload)
+        print(f"wrote {json_path}  (json)")
+    paths = write_outputs(rows, out, figure=save_compare_figure)
     for kind, p in paths.items():
         print(f"wrote {p}  ({kind})")
-    if args.json:
-        payload = {"rows": rows, "summary": summarize(rows), "divergences": counts,
-                   "files": {k: str(v) for k, v in paths.items()}, "elapsed_s": elapsed}  # fmt: skip
-        p = Path(args.json)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(jsonable(payload), indent=2) + "\n")
-        print(f"wrote {p}  (json)")
     errors = sum(r["status"] in ("error", "reference diverged") for r in rows)
     return 1 if errors else 0
 
@@ -308,13 +401,20 @@ def add_replay_parser(subparsers):
 
 
 def _cmd_replay(args) -> int:
-    name = (args.controller or "uncontrolled").strip()
+    name = str(args.controller).strip()
     names = controller_names()
     if name not in names:
         raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(names)}")
-    motion = load_record(args.record)
-    if args.duration is not None:
-        motion = motion.truncated(args.duration)
+    _finite_positive("--exaggeration", args.exaggeration)
+    rate = _finite_positive("--series-rate", args.series_rate, unit="Hz")
+    sample_rate = 1.0 / DEFAULT_TIMESTEP
+    if rate is not None and rate > sample_rate:
+        raise ValueError(f"--series-rate {rate:g} Hz is above the simulation's sample rate {sample_rate:g} Hz; "
+                         "omit it to keep every sample")
+    motion = _record(args.record, args.duration)
+    _timing(DEFAULT_TIMESTEP, None, motion.duration)
+    out = Path(args.output) if args.output else Path("recordings") / f"{_safe(name)}_{_safe(motion.name)}.rrd"
+    check_output_file(out, "-o/--output", suffix=".rrd")
     structure = paper_building()
     exosystem = None if args.no_exosystem else paper_exosystem()
     sim = ShearFrameSim(structure)
@@ -326,9 +426,8 @@ def _cmd_replay(args) -> int:
         result = sim.run_record(motion, controller=make_controller(name, structure), exosystem=exosystem,
                                 progress=progress)
         compare = uncontrolled
-    out = Path(args.output) if args.output else Path("recordings") / f"{_safe(name)}_{_safe(motion.name)}.rrd"
     start = time.perf_counter()
-    save_run(out, result, uncontrolled=compare, exaggeration=args.exaggeration, series_rate=args.series_rate)
+    save_run(out, result, uncontrolled=compare, exaggeration=args.exaggeration, series_rate=rate)
     log_time = time.perf_counter() - start
     for run in (result, compare):
         if run is not None and run.diverged:
@@ -369,20 +468,85 @@ def build_parser() -> argparse.ArgumentParser:
 
     for add in (add_paper_parser, add_design_observer_parser, add_compare_parser, add_replay_parser):
         add(sub)
+    _add_debug_flag(parser, sub)
     return parser
 
 
+#: Exit status of a command that failed on bad input or an error (argparse uses it too), and on Ctrl-C.
+EXIT_ERROR, EXIT_INTERRUPTED = 2, 130
+_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """``--opt -8,10`` → ``--opt=-8,10``: argparse takes a value that starts with '-' but is not a plain
+    number for an option, so comma lists and perturbations such as ``-25%MCK`` would fail as "expected one
+    argument". No option of ours looks like a negative number, so the join is unambiguous."""
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        if (a.startswith("--") and "=" not in a and a != "--" and i + 1 < len(argv)
+                and _NEGATIVE_VALUE.match(argv[i + 1])):  # fmt: skip
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(a)
+            i += 1
+    return out
+
+
+def _add_debug_flag(parser: argparse.ArgumentParser, subparsers) -> None:
+    """``--debug`` on the top-level parser and on every sub-command (before or after the command name)."""
+    help_ = "show the full Python traceback when a command fails (default: one line)"
+    parser.add_argument("--debug", action="store_true", help=help_)
+    for sub in subparsers.choices.values():
+        try:
+            sub.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=help_)
+        except argparse.ArgumentError:  # the sub-command defines it itself
+            pass
+
+
+def _one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line, with the OS error's file name where there is one."""
+    if isinstance(exc, OSError) and exc.filename is not None:
+        text = f"{exc.strerror or type(exc).__name__}: {exc.filename}"
+    else:
+        text = str(exc) or type(exc).__name__
+        if isinstance(exc, (TypeError, KeyError, AttributeError, IndexError)):
+            text = f"{type(exc).__name__}: {text}"
+    return " ".join(text.split())
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run ``dobc-mj`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status.
+
+    0 success; 1 the command ran but its result fails (a validation, a certificate, an episode in error);
+    2 bad input or an error, reported as one line ``dobc-mj COMMAND: error: ...`` (the traceback with
+    ``--debug``); 130 interrupted (Ctrl-C).
+    """
+    argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or a usage error (2, already printed)
+        return int(exc.code or 0)
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    command = f"dobc-mj {args.command}"
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError, RuntimeError) as exc:
-        print(f"dobc-mj {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        print(f"\n{command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except (SystemExit, GeneratorExit):
+        raise
+    except Exception as exc:  # noqa: BLE001 - every failure becomes one line; --debug shows the traceback
+        if args.debug:
+            raise
+        print(f"{command}: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":  # pragma: no cover

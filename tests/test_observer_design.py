@@ -257,6 +257,8 @@ def test_cli_prints_design_verification_and_comparison(tmp_path, capsys):
 
 
 def test_cli_reports_bad_theta(capsys):
-    assert _cli(["design-observer", "--theta", "8,10,0,6"]) != 0
+    from dobc_mj.cli import main
+
+    assert main(["design-observer", "--theta", "8,10,0,6"]) == 2  # a bad argument, not a failed certificate
     assert "positive" in capsys.readouterr().err
-    assert _cli(["design-observer", "--theta", "8,x"]) != 0
+    assert main(["design-observer", "--theta", "8,x"]) == 2

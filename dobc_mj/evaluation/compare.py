@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dobc_mj.atomic import atomic_folder, check_output_folder
 from dobc_mj.evaluation.metrics import CRITERIA, ResponseMetrics, benchmark_criteria, response_metrics
 
 __all__ = [
@@ -44,6 +45,7 @@ __all__ = [
     "summarize",
     "format_table",
     "write_outputs",
+    "output_paths",
     "jsonable",
 ]
 
@@ -508,9 +510,8 @@ def write_outputs(rows: list[dict], folder, figure=None) -> dict[str, Path]:
     """
     if not rows:
         raise ValueError("write_outputs: no rows to write")
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = {"markdown": folder / "compare.md", "csv": folder / "compare.csv", "figure": folder / "compare.png"}
+    folder = check_output_folder(folder, "compare output folder")
+    paths = output_paths(folder)
     r0 = rows[0]
     counts = divergence_counts(rows)
     md = [
@@ -526,17 +527,31 @@ def write_outputs(rows: list[dict], folder, figure=None) -> dict[str, Path]:
         format_table(rows),
         "",
     ]
-    paths["markdown"].write_text("\n".join(md))
-    with paths["csv"].open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(ROW_FIELDS)
-        for r in rows:
-            w.writerow([_csv_value(r[k]) for k in ROW_FIELDS])
-    if figure is not None:
-        figure(rows, paths["figure"])
-    else:
+    failure = None
+    with atomic_folder(folder) as tmp:  # the results first; the figure is an extra that may fail alone
+        (tmp / paths["markdown"].name).write_text("\n".join(md))
+        with (tmp / paths["csv"].name).open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(ROW_FIELDS)
+            for r in rows:
+                w.writerow([_csv_value(r[k]) for k in ROW_FIELDS])
+        if figure is not None:
+            try:
+                figure(rows, tmp / paths["figure"].name)
+            except Exception as exc:  # noqa: BLE001 - reported below, after the results are in place
+                failure = exc
+    if figure is None or failure is not None:
         del paths["figure"]
+    if failure is not None:
+        raise RuntimeError(f"the figure could not be drawn ({type(failure).__name__}: {failure}); "
+                           f"{paths['markdown']} and {paths['csv']} are written") from failure
     return paths
+
+
+def output_paths(folder) -> dict[str, Path]:
+    """The files :func:`write_outputs` writes into ``folder``: ``markdown``, ``csv`` and ``figure``."""
+    folder = Path(folder)
+    return {"markdown": folder / "compare.md", "csv": folder / "compare.csv", "figure": folder / "compare.png"}
 
 
 def jsonable(v):

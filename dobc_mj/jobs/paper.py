@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import numbers
 import sys
 import time
 from dataclasses import dataclass, field
@@ -24,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from dobc_mj import library_versions
+from dobc_mj.atomic import atomic_folder, check_output_folder, jsonable
 from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
 from dobc_mj.model.ground_motion import load_record
 from dobc_mj.evaluation.metrics import benchmark_criteria, response_metrics
@@ -91,6 +94,13 @@ class PaperConfig:
     force_limit: float | None = None
     replays: bool = True
     sweep: tuple = (-0.20, -0.10, -0.05, -0.02, 0.10, 0.25)
+
+    def __post_init__(self):
+        for name in ("duration", "timestep", "control_period", "force_limit"):
+            v = getattr(self, name)
+            if (v is not None or name in ("timestep", "control_period")) and not (
+                    isinstance(v, numbers.Real) and math.isfinite(v) and v > 0):  # fmt: skip
+                raise ValueError(f"PaperConfig.{name} must be a finite number > 0, got {v!r}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -370,7 +380,8 @@ def _claims(cases: list[PaperCase], rows: dict, th2: dict, obs: dict, chat: floa
         claim="The control is singularity-free (Remark 4)",
         criterion="U finite at every sample of every run, including where ḋ = 0 and s = 0",
         measured=(f"all {singular['samples']} control samples finite; max |U| = {singular['max_U'] / 1e6:.3g} MN "
-                  f"({singular['max_U_ratio']:.2f} × the storey weight)"),
+                  + ("(every controlled run diverged)" if singular["max_U_ratio"] is None
+                     else f"({singular['max_U_ratio']:.2f} × the storey weight)")),
         verdict=_verdict([singular["finite"]])))
     for c in claims:
         c["holds"] = c["verdict"] == "holds"
@@ -486,6 +497,8 @@ def _report(summary: dict, figures: dict[str, str]) -> str:
     lines += ["", "## Figures", ""]
     for name, file in figures.items():
         lines += [f"![{name}]({file})", ""]
+    for extra, why in (summary.get("failed_extras") or {}).items():
+        lines += [f"**The {extra} could not be written**: {why}", ""]
     if summary.get("recordings"):
         lines += ["## Replays", ""] + [f"* `rerun {p}`" for p in summary["recordings"]] + [""]
     lines += [
@@ -511,8 +524,10 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
     Returns the summary dict written to ``summary.json``.
     """
     start = time.perf_counter()
-    folder = Path(output)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = check_output_folder(output, "paper output folder")  # before any simulation
+    replay_folder = None
+    if config.replays and recordings is not None:
+        replay_folder = check_output_folder(recordings, "recordings folder")
     cases, motion, design = _simulate(config, progress)
     robustness = _robustness_map(config, cases, motion, progress) if config.sweep else []
     by_key = {c.key: c for c in cases}
@@ -524,7 +539,7 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
     allU = np.concatenate([c.controlled.U for c in cases])
     ratios = [np.max(np.abs(c.controlled.U) / (np.diag(c.plant.M) * G)) for c in cases if not c.controlled.diverged]
     singular = {"samples": int(allU.size), "finite": bool(np.all(np.isfinite(allU))),
-                "max_U": float(np.max(np.abs(nom.controlled.U))), "max_U_ratio": float(max(ratios) if ratios else np.nan)}
+                "max_U": float(np.max(np.abs(nom.controlled.U))), "max_U_ratio": float(max(ratios)) if ratios else None}
     claims = _claims(cases, rows, th2, obs, chat, singular)
     summary = {
         "config": config.to_dict(),
@@ -542,39 +557,49 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
         "versions": library_versions(),
         "command": " ".join(sys.argv),
     }
-    figures = {}
-    for name, fig in paper_figures(cases, th2, config.factors).items():
-        save_figure(fig, folder / name)
-        figures[name.removesuffix(".png")] = name
-    summary["figures"] = figures
-    if config.replays and recordings is not None:
-        summary["recordings"] = _replays(cases, Path(recordings))
     summary["wall_time_s"] = time.perf_counter() - start
-    (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
-    (folder / "report.md").write_text(_report(summary, figures))
+    _write_outputs(summary, folder, cases, th2, config, replay_folder)
     return summary
+
+
+def _write_outputs(summary: dict, folder: Path, cases, th2: dict, config: PaperConfig, replay_folder) -> None:
+    """Results first (summary.json, report.md), then the extras (figures, replays), all into a temporary
+    folder that becomes ``folder`` when complete (:func:`dobc_mj.atomic.atomic_folder`). A failing extra is
+    recorded in ``summary["failed_extras"]`` (and the report) instead of losing the results."""
+    summary["figures"] = {}
+    failed = summary["failed_extras"] = {}
+
+    def write_results(tmp: Path) -> None:
+        (tmp / "summary.json").write_text(json.dumps(jsonable(summary), indent=2, allow_nan=False) + "\n")
+        (tmp / "report.md").write_text(_report(summary, summary["figures"]))
+
+    with atomic_folder(folder) as tmp:
+        write_results(tmp)
+        figures = {}
+        try:
+            for name, fig in paper_figures(cases, th2, config.factors).items():
+                save_figure(fig, tmp / name)
+                figures[name.removesuffix(".png")] = name
+        except Exception as exc:  # noqa: BLE001 - an extra: report it, keep the results
+            failed["figures"] = f"{type(exc).__name__}: {exc}"
+        summary["figures"] = figures
+        if replay_folder is not None:
+            try:
+                summary["recordings"] = _replays(cases, replay_folder)
+            except Exception as exc:  # noqa: BLE001
+                failed["replays"] = f"{type(exc).__name__}: {exc}"
+        write_results(tmp)
 
 
 def _replays(cases: list[PaperCase], folder: Path) -> list[str]:
     from dobc_mj.viz.replay import save_run
 
-    folder.mkdir(parents=True, exist_ok=True)
     out = []
     for c in cases:
         path = folder / f"paper_{c.key}.rrd"
         save_run(path, c.controlled, uncontrolled=c.uncontrolled)
         out.append(str(path))
     return out
-
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.bool_):
-        return bool(o)
-    raise TypeError(f"not JSON serialisable: {type(o)}")
 
 
 # ------------------------------------------------------------------------------------------- CLI

@@ -34,6 +34,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from dobc_mj.atomic import atomic_path, check_output_file
 from dobc_mj.physics.mjcf import SLAB_HALF, SLAB_THICK
 from dobc_mj.physics.simulation import Divergence, SimResult
 
@@ -181,6 +182,35 @@ def _check(result, name: str) -> tuple[int, int]:
     return N, n
 
 
+def _check_inputs(result, uncontrolled=None, exaggeration=EXAGGERATION, view_rate=VIEW_RATE, series_rate=None):
+    """(N, n) of ``result`` after checking every input of :func:`log_run` (so that :func:`save_run` can
+    refuse bad ones before it creates a file)."""
+    try:
+        ok = math.isfinite(exaggeration) and exaggeration > 0
+    except TypeError:
+        ok = False
+    if not ok:
+        raise ValueError(f"exaggeration must be a positive finite factor, got {exaggeration!r}")
+    for rate, what in ((view_rate, "view_rate"), (series_rate, "series_rate")):
+        try:
+            ok = rate is None or (math.isfinite(rate) and rate > 0)
+        except TypeError:
+            ok = False
+        if not ok:
+            raise ValueError(f"{what} must be a positive rate in Hz or None, got {rate!r}")
+    N, n = _check(result, "result")
+    if uncontrolled is not None:
+        _, nu = _check(uncontrolled, "uncontrolled")
+        if nu != n:
+            raise ValueError(f"uncontrolled has {nu} storeys, result has {n}")
+    diag = getattr(result, "diagnostics", None) or {}
+    for key in ("omega0_hat", "s"):
+        arr = diag.get(key)
+        if arr is not None and np.shape(arr) != (N, n):
+            raise ValueError(f"result.diagnostics[{key!r}] must have shape ({N}, {n}), got {np.shape(arr)}")
+    return N, n
+
+
 def _time_column(t) -> rr.TimeColumn:
     """``sim_time`` column at ``t`` s, rounded to whole nanoseconds (rerun would truncate floats: 2999999 ns)."""
     ns = np.round(np.asarray(t, float) * 1e9).astype(np.int64)
@@ -196,7 +226,7 @@ def _series(rec: rr.RecordingStream, path: str, t: np.ndarray, y: np.ndarray, na
 
 def _view_samples(t: np.ndarray, rate: float | None) -> np.ndarray:
     """Indices of the samples shown in the 3D view: the first sample at or after each 1/rate tick, and the last."""
-    if rate is None or t.size < 2:
+    if rate is None or t.size < 2 or rate * (t[-1] - t[0]) >= t.size:  # as many ticks as samples: keep all
         return np.arange(t.size)
     ticks = np.arange(0.0, t[-1], 1.0 / rate) + t[0]
     idx = np.unique(np.searchsorted(t, ticks - 1e-12))
@@ -295,25 +325,14 @@ def log_run(
     The storey series of ``result`` are named ``controlled``, unless ``result`` is itself uncontrolled and no
     comparison is given, in which case they are ``uncontrolled``.
     """
-    if not (math.isfinite(exaggeration) and exaggeration > 0):
-        raise ValueError(f"exaggeration must be a positive finite factor, got {exaggeration!r}")
-    for rate, what in ((view_rate, "view_rate"), (series_rate, "series_rate")):
-        if rate is not None and not (math.isfinite(rate) and rate > 0):
-            raise ValueError(f"{what} must be a positive rate in Hz or None, got {rate!r}")
-    N, n = _check(result, "result")
+    N, n = _check_inputs(result, uncontrolled, exaggeration, view_rate, series_rate)
     alone_uncontrolled = uncontrolled is None and result.controller == "uncontrolled"
     runs = [(result, "uncontrolled" if alone_uncontrolled else "controlled")]
     if uncontrolled is not None:
-        _, nu = _check(uncontrolled, "uncontrolled")
-        if nu != n:
-            raise ValueError(f"uncontrolled has {nu} storeys, result has {n}")
         runs.append((uncontrolled, "uncontrolled"))
     diag = getattr(result, "diagnostics", None) or {}
     w0_hat = diag.get("omega0_hat")
     s = diag.get("s")
-    for key, arr in (("omega0_hat", w0_hat), ("s", s)):
-        if arr is not None and np.shape(arr) != (N, n):
-            raise ValueError(f"result.diagnostics[{key!r}] must have shape ({N}, {n}), got {np.shape(arr)}")
     P = lambda path: _path(prefix, path)  # noqa: E731
 
     rec.log(P("world"), rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -357,19 +376,24 @@ def save_run(path, result: SimResult, *, recording_id: str | None = None, **kwar
 
     ``kwargs`` go to :func:`log_run` (``uncontrolled``, ``exaggeration``, ``prefix``, …). The file is
     complete (flushed, footer written) when this returns. ``recording_id`` defaults to a fresh UUID.
+    The file is written under a temporary name and renamed: an existing file at ``path`` is replaced only
+    by a complete replay (never by a stub when an option is bad or the run is interrupted).
     """
     path = Path(path)
     if path.suffix != ".rrd":
         raise ValueError(f"replay file {str(path)!r} must end in .rrd")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
-    rec.save(path)
-    try:
-        rec.send_recording_name(f"{result.controller}: {path.stem}")
-        log_run(rec, result, **kwargs)
-        rec.flush()
-    finally:
-        rec.disconnect()
+    options = {k: kwargs[k] for k in ("uncontrolled", "exaggeration", "view_rate", "series_rate") if k in kwargs}
+    _check_inputs(result, **options)  # before the file exists: a bad option never leaves a stub behind
+    check_output_file(path, "replay file")
+    with atomic_path(path) as tmp:  # an existing replay is replaced only by a complete one
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
+        rec.save(tmp)
+        try:
+            rec.send_recording_name(f"{result.controller}: {path.stem}")
+            log_run(rec, result, **kwargs)
+            rec.flush()
+        finally:
+            rec.disconnect()
     return path
 
 
