@@ -14,6 +14,7 @@ Input discretisation (so that the error measured against :mod:`dobc_mj.physics.r
 
 from __future__ import annotations
 
+import dataclasses
 import time as _time
 from dataclasses import dataclass, field
 
@@ -134,6 +135,15 @@ def model_matrices(model: mujoco.MjModel, n: int) -> tuple[np.ndarray, np.ndarra
         mujoco.mj_forward(model, data)
         C[:, j] = -data.qfrc_passive[adr]
     return M, C, K
+
+
+def _first_warned_step(state: np.ndarray, ctrl: np.ndarray, h: float) -> int:
+    """The first step of a rollout MuJoCo warned about: a non-finite or huge (> mjMAXVAL) control, which it
+    zeroes, or a state it reset (its time falls back) or that is not finite; 0 when none can be found."""
+    steps = np.arange(state.shape[0])
+    bad = (~np.isfinite(ctrl) | (np.abs(ctrl) > _MAX_FORCE) | ~np.all(np.isfinite(state), axis=1)
+           | (np.abs(state[:, 0] - (steps + 1) * h) > 0.5 * h))  # fmt: skip
+    return int(np.argmax(bad)) if bad.any() else 0
 
 
 class ShearFrameSim:
@@ -463,11 +473,20 @@ class ShearFrameSim:
         self.k = self.nctrl
         self._final_sample(N, out)
         bad = ~np.isfinite(out["d"]) | (np.abs(out["d"]) > self.divergence_limit)
+        warned = None
+        if d.warning[_BADQACC].number or d.warning[_BADCTRL].number:  # MuJoCo zeroed a control or reset the state
+            warned = _first_warned_step(state, control[:, self._drive_id], self.h)
+            bad[warned + 1 :] = True
         if bad.any():
             k = int(np.argwhere(bad)[0][0])
             mujoco.mj_setState(m, d, state[k - 1] if k > 0 else state0, spec)
             self.k = k
-            return self._finish(out, k, {}, self.check(), "uncontrolled")
+            divergence = self.check()
+            if warned is not None and d.warning[_BADCTRL].number and not abs(self._slope[warned]) <= _MAX_FORCE:
+                divergence = dataclasses.replace(divergence, reason=(
+                    f"the ground acceleration changes by {self._slope[warned] * self.h:.3g} m/s² in one step at "
+                    f"t = {warned * self.h:.3f} s; MuJoCo rejects such a rate as a numerical blow-up (check the record)"))
+            return self._finish(out, k, {}, divergence, "uncontrolled")
         return self._finish(out, N + 1, {}, None, "uncontrolled")
 
     def _run_loop(self, controller, progress) -> SimResult:

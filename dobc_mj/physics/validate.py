@@ -15,12 +15,20 @@ __all__ = ["validate", "relative_rms_error", "format_validation"]
 
 
 def relative_rms_error(x: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """Per-column ‖x − ref‖_rms / ‖ref‖_rms."""
-    return np.sqrt(np.mean((x - ref) ** 2, axis=0)) / np.sqrt(np.mean(ref**2, axis=0))
+    """Per-column ‖x − ref‖_rms / ‖ref‖_rms; 0 where both are zero (an all-zero record: no error), inf where
+    only the reference is zero."""
+    return _ratio(np.sqrt(np.mean((x - ref) ** 2, axis=0)), np.sqrt(np.mean(ref**2, axis=0)))
+
+
+def _ratio(err, scale):
+    """err / scale with 0/0 = 0 (nothing to get wrong, nothing wrong) and e/0 = inf for e > 0."""
+    err, scale = np.asarray(err, float), np.asarray(scale, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(scale > 0, err / np.where(scale > 0, scale, 1.0), np.where(err > 0, np.inf, 0.0))
 
 
 def _rel_fro(a, b) -> float:
-    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+    return float(_ratio(np.linalg.norm(a - b), np.linalg.norm(b)))
 
 
 def validate(
