@@ -9,6 +9,7 @@ direct simulation.
 from __future__ import annotations
 
 import collections
+import collections.abc
 import math
 import os
 from typing import Any
@@ -283,7 +284,7 @@ class ShearFrameEnv(gymnasium.Env):
         self.width, self.height = int(width), int(height)
         if not (0 < self.width <= 1280 and 0 < self.height <= 720):
             raise ValueError(f"image size {width}x{height} must fit the offscreen buffer 1280x720")
-        self.render_magnification = float(render_magnification)
+        self.render_magnification = _positive("render_magnification", render_magnification)
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.control_period}
 
         # Inputs of the compiled step (writable float64 copies; see _step_compiled).
@@ -302,27 +303,37 @@ class ShearFrameEnv(gymnasium.Env):
 
     # ------------------------------------------------------------------ episode set-up
     def _episode_settings(self, options: dict) -> dict:
+        if not isinstance(options, collections.abc.Mapping):
+            raise TypeError(f"reset options must be a dict of {', '.join(RESET_OPTIONS)}; got a {type(options).__name__}")
         unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; accepted: {', '.join(RESET_OPTIONS)}")
+            raise ValueError(f"unknown reset option(s) {sorted(map(str, unknown))}; accepted: {', '.join(RESET_OPTIONS)}")
         s = {**self._defaults, **options}
-        s["scale"] = float(s["scale"])
+        s["scale"] = _number("scale", s["scale"])
         if not math.isfinite(s["scale"]):
             raise ValueError(f"scale must be finite, got {s['scale']!r}")
         if s["duration"] is not None:
             s["duration"] = _positive("duration", s["duration"])
         s["tail"] = _nonnegative("tail", s["tail"])
-        s["perturbation"] = float(s["perturbation"])
+        s["perturbation"] = _number("perturbation", s["perturbation"])
+        if not isinstance(s["record"], (str, os.PathLike, GroundMotion)):
+            raise TypeError(f"record must be a record name, a file path or a GroundMotion, got {s['record']!r}")
         which = str(s["perturbation_which"]).upper()
         if which not in {"MCK", "KC", "CK", "M"}:
             raise ValueError(f"perturbation_which must be one of MCK, KC, M; got {s['perturbation_which']!r}")
         s["perturbation_which"] = "KC" if which == "CK" else which
         if not s["perturbation"] > -1:
             raise ValueError(f"perturbation must be > -1 (matrices stay positive), got {s['perturbation']}")
-        s["exosystem"] = self._exosystem(s["disturbance"], s["xi0"])
+        try:
+            s["exosystem"] = self._exosystem(s["disturbance"], s["xi0"])
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"disturbance / xi0: {exc}") from None
         for key in ("d0", "d_dot0"):
             if s[key] is not None:
-                v = np.asarray(s[key], float)
+                try:
+                    v = np.asarray(s[key], float)
+                except (TypeError, ValueError):
+                    raise ValueError(f"{key} must be {self.n} finite values (m or m/s), got {s[key]!r}") from None
                 if v.shape != (self.n,) or not np.all(np.isfinite(v)):
                     raise ValueError(f"{key} must be {self.n} finite values (m or m/s), got {s[key]!r}")
                 s[key] = v
@@ -404,8 +415,9 @@ class ShearFrameEnv(gymnasium.Env):
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._active, self.sim = False, None  # a reset that fails below leaves no episode to step
         super().reset(seed=seed)
-        s = self._episode_settings(options or {})
+        s = self._episode_settings({} if options is None else options)
         sim = self._sim_for(s["perturbation"], s["perturbation_which"])
         a, name = self._ground(sim, s)
         self.sim = sim
@@ -433,9 +445,12 @@ class ShearFrameEnv(gymnasium.Env):
             raise RuntimeError("call reset() before step()")
         if not self._active:
             raise RuntimeError("the episode is over (truncated or diverged): call reset()")
-        a = np.asarray(action, dtype=float).reshape(-1)
+        a = np.asarray(action)
         if a.shape != (self.n,):
-            raise ValueError(f"action must have {self.n} entries (one per storey), got shape {np.shape(action)}")
+            raise ValueError(f"action must have shape ({self.n},): {self.n} entries, one per storey; got shape {a.shape}")
+        if a.dtype.kind not in "biuf":
+            raise ValueError(f"action must be {self.n} numbers in [-1, 1], got {a.dtype} entries: {action!r}")
+        a = a.astype(float)
         kern = self.sim._kernel()
         if kern is not None:
             return self._step_compiled(kern, a)
@@ -549,15 +564,25 @@ class ShearFrameEnv(gymnasium.Env):
             self._render_data = None
 
 
+def _number(name: str, value) -> float:
+    """``value`` as a float, else a ValueError naming the option."""
+    if isinstance(value, (bool, np.bool_)) or value is None:
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+
+
 def _positive(name: str, value) -> float:
-    v = float(value)
+    v = _number(name, value)
     if not (math.isfinite(v) and v > 0):
         raise ValueError(f"{name} must be a positive finite number, got {value!r}")
     return v
 
 
 def _nonnegative(name: str, value) -> float:
-    v = float(value)
+    v = _number(name, value)
     if not (math.isfinite(v) and v >= 0):
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
     return v
