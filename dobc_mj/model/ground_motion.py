@@ -729,6 +729,9 @@ def load_record(name_or_path=DEFAULT_RECORD, units: str | None = None, dt: float
     -------
     GroundMotion
     """
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise TypeError(f"load_record: name_or_path must be a shipped record name or a file path, got "
+                        f"{name_or_path!r} ({type(name_or_path).__name__})")
     key = _record_key(name_or_path)
     if key is not None:
         motion = _shipped(key, None if units is None else _unit(units, f"{name_or_path}: units argument: "))

@@ -9,6 +9,8 @@ when ``Bω = M·1``, so ``Bω ω1`` is the usual effective earthquake force.
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,9 +22,14 @@ _SYM_RTOL = 1e-12
 
 
 def _as_matrix(name: str, value, n: int | None = None) -> np.ndarray:
-    a = np.array(value, dtype=float)
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a square matrix of numbers, got {value!r}") from None
     if a.ndim != 2 or a.shape[0] != a.shape[1]:
         raise ValueError(f"{name} must be a square matrix, got shape {a.shape}")
+    if a.shape[0] < 1:
+        raise ValueError(f"{name} must describe at least one storey, got shape {a.shape}")
     if n is not None and a.shape[0] != n:
         raise ValueError(f"{name} must be {n}x{n} like M, got shape {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -106,14 +113,20 @@ class Structure:
         if self.B_omega is None:
             Bw = M @ np.ones(n)
         else:
-            Bw = np.array(self.B_omega, dtype=float)
+            try:
+                Bw = np.array(self.B_omega, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"B_omega must be an array of numbers with {n} rows, got {self.B_omega!r}") from None
         if Bw.ndim == 1:
             Bw = Bw[:, None]
         if Bw.ndim != 2 or Bw.shape[0] != n:
             raise ValueError(f"B_omega must have {n} rows like M, got shape {Bw.shape}")
         if not np.all(np.isfinite(Bw)):
             raise ValueError("B_omega has a non-finite entry")
-        h = np.full(n, 3.0) if self.heights is None else np.array(self.heights, dtype=float)
+        try:
+            h = np.full(n, 3.0) if self.heights is None else np.array(self.heights, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"heights must be {n} positive finite storey heights in m, got {self.heights!r}") from None
         if h.shape != (n,) or not np.all(np.isfinite(h)) or np.any(h <= 0):
             raise ValueError(f"heights must be {n} positive finite storey heights in m, got {h!r}")
         for a in (Bw, h):
@@ -161,10 +174,12 @@ class Structure:
         which : {"MCK", "KC", "M"}
             Which matrices are scaled (the paper leaves it open). Bω follows M (it is M·1 for an earthquake).
         """
-        which = which.upper()
-        if which not in {"MCK", "KC", "CK", "M"}:
+        if not isinstance(which, str) or which.upper() not in {"MCK", "KC", "CK", "M"}:
             raise ValueError(f"perturbation 'which' must be one of MCK, KC, M; got {which!r}")
-        if not factor > -1:
+        which = which.upper()
+        if isinstance(factor, bool) or not isinstance(factor, numbers.Real):
+            raise ValueError(f"perturbation factor must be a number > -1, got {factor!r}")
+        if not factor > -1 or not math.isfinite(factor):
             raise ValueError(f"perturbation factor must be > -1 (matrices stay positive), got {factor}")
         s = 1.0 + factor
         m_s = s if "M" in which else 1.0
