@@ -103,6 +103,21 @@ def check_output_folder(path, what: str = "output folder") -> Path:
     return p
 
 
+def _umask() -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    return umask
+
+
+def _mode_for(path: Path) -> int:
+    """Permission bits for a new ``path``: those of the file it replaces, else 0o666 minus the umask, as
+    ``open`` would give (``mkstemp`` creates its files private)."""
+    try:
+        return path.stat().st_mode & 0o7777
+    except OSError:
+        return 0o666 & ~_umask()
+
+
 def _make_parents(folder: Path) -> list[Path]:
     """Create ``folder`` and its missing parents; return those created, deepest first."""
     created = []
@@ -138,6 +153,7 @@ def atomic_path(path, *, suffix: str | None = None):
     tmp = Path(tmp)
     try:
         yield tmp
+        os.chmod(tmp, _mode_for(path))
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -186,6 +202,7 @@ def _commit(tmp: Path, target: Path) -> None:
     names = sorted(p.name for p in tmp.iterdir() if p.name != MANIFEST)
     (tmp / MANIFEST).write_text(json.dumps(names) + "\n")
     if not target.exists():
+        os.chmod(tmp, 0o777 & ~_umask())  # as mkdir would (mkdtemp makes it private)
         os.rename(tmp, target)
         return
     if not target.is_dir():

@@ -4,16 +4,32 @@ This module owns the command line: every sub-command's arguments, their checks a
 done by the library (``dobc_mj.jobs``, ``dobc_mj.evaluation``, ``dobc_mj.physics``, ``dobc_mj.viz``), which
 never parses arguments.
 """
+# ruff: noqa: E402 - the imports below load under a Ctrl-C handler (see _quiet_interrupt)
 
 from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing
 import os
 import re
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
+
+
+def _quiet_interrupt(signum, frame):  # Ctrl-C while the libraries below load (seconds): one line, status 130
+    if multiprocessing.parent_process() is None:  # a worker process of ours says nothing: its parent reports
+        print("\ndobc-mj: interrupted", file=sys.stderr)
+    raise SystemExit(130)
+
+
+_LOADING = threading.current_thread() is threading.main_thread() and (
+    signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+if _LOADING:
+    signal.signal(signal.SIGINT, _quiet_interrupt)
 
 import numpy as np
 
@@ -50,6 +66,9 @@ from dobc_mj.physics.simulation import DEFAULT_TIMESTEP, ShearFrameSim
 from dobc_mj.physics.validate import format_validation, validate
 from dobc_mj.viz.figures import save_compare_figure
 from dobc_mj.viz.replay import EXAGGERATION, save_run
+
+if _LOADING:  # loaded: Ctrl-C raises KeyboardInterrupt again, which main() reports
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 __all__ = ["main", "build_parser"]
 

@@ -21,6 +21,7 @@ import math
 import multiprocessing
 import os
 import re
+import signal
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -144,6 +145,7 @@ def _install_controllers(factories: dict) -> None:
     """Worker initialiser: the user's registrations of the parent process (spawned workers start clean)."""
     from dobc_mj.control.registry import register_controller
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle (no traceback per worker)
     for name, factory in factories.items():
         register_controller(name, factory, replace=True)
 
@@ -269,9 +271,13 @@ def _execute(tasks: list[EpisodeTask], workers: int, progress: bool) -> dict:
         with ProcessPoolExecutor(max_workers=min(workers, len(order)), mp_context=ctx,
                                  initializer=_install_controllers, initargs=(registered_factories(),)) as pool:
             futures = {pool.submit(run_episode, task): task for task in order}
-            for fut in as_completed(futures):
-                results[futures[fut]] = fut.result()
-                bar.update(1)
+            try:
+                for fut in as_completed(futures):
+                    results[futures[fut]] = fut.result()
+                    bar.update(1)
+            except KeyboardInterrupt:  # drop the queued episodes; the running ones finish, then the workers exit
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
     return results
 
 
