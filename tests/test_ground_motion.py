@@ -139,7 +139,7 @@ def test_load_record_names_and_errors(new_file):
 
 
 # -------------------------------------------------------------------- round trips (hypothesis)
-values_st = st.floats(-50, 50, allow_nan=False, allow_infinity=False)
+values_st = st.floats(-15, 15, allow_nan=False, allow_infinity=False)  # within the 20 g plausibility bound
 dt_st = st.floats(1e-3, 0.2)
 unit_st = st.sampled_from(sorted(UNITS))
 
