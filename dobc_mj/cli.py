@@ -39,7 +39,18 @@ from dobc_mj.evaluation.compare import (
 )
 from dobc_mj.jobs.paper import PaperConfig, run_paper
 from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
-from dobc_mj.model.ground_motion import list_records, load_record
+from dobc_mj.model.ground_motion import (
+    FORMATS,
+    MAX_ABS_ACCELERATION,
+    RECORDS,
+    G,
+    ScaleTarget,
+    is_generator_spec,
+    list_records,
+    load_record,
+)
+from dobc_mj.model.intensity import SPECTRUM_PERIODS
+from dobc_mj.model.intensity import measures as intensity_measures
 from dobc_mj.model.structure import paper_building
 from dobc_mj.physics.simulation import ShearFrameSim
 from dobc_mj.physics.validate import format_validation, validate
@@ -58,7 +69,63 @@ def _write_json(path: str | None, payload: dict) -> None:
         print(f"wrote {p}")
 
 
+# ---------------------------------------------------------------------------------------------- record options
+def add_record_options(p) -> None:
+    """The options of every sub-command that takes a record by name, path or generator spec (one definition)."""
+    g = p.add_argument_group("record options (for a record given by path; applied to every record)")
+    g.add_argument("--format", default=None, choices=list(FORMATS), help="force a file format (default: detected "
+                   "from the content)")
+    g.add_argument("--dt", type=float, default=None, metavar="S", help="time step of a one-column file, s")
+    g.add_argument("--units", default=None, metavar="UNIT",
+                   help="acceleration unit when the file declares none: g, m/s^2 or cm/s^2")
+    g.add_argument("--max-accel", type=float, default=None, metavar="G",
+                   help=f"plausibility bound on every sample, g (default {MAX_ABS_ACCELERATION / G:g})")
+    g.add_argument("--scale-to", default=None, metavar="TARGET",
+                   help="scale each record to a target: pga=0.3g, sa:T1=0.4g (T1: the paper building's "
+                   "fundamental period) or sa:<T s>=<a>")
+
+
+def split_records(text: str) -> list[str]:
+    """Split a comma list of records, keeping a generator spec's own ``key=value`` items with it
+    (``kt:seed=1,pga=0.3g,elcentro`` → ``["kt:seed=1,pga=0.3g", "elcentro"]``)."""
+    out: list[str] = []
+    for item in (s.strip() for s in text.split(",")):
+        if not item:
+            continue
+        if out and "=" in item and ":" not in item.split("=", 1)[0] and is_generator_spec(out[-1].split("?")[0]):
+            out[-1] += "," + item
+        else:
+            out.append(item)
+    if not out:
+        raise ValueError("--records: empty list")
+    return out
+
+
+def record_arg(args, record: str) -> str:
+    """``record`` with the record options of ``args`` attached (``NAME?dt=..&units=..``), so that every layer
+    and worker process loads it the same way. The options are checked here; the record itself is loaded (once)
+    by the command or job before any simulation starts."""
+    opts = []
+    for key, value in (("dt", args.dt), ("units", args.units), ("format", args.format),
+                       ("max_accel", args.max_accel)):  # fmt: skip
+        if value is not None:
+            opts.append(f"{key}={value!r}" if isinstance(value, float) else f"{key}={value}")
+    if args.dt is not None and not (args.dt > 0 and args.dt < float("inf")):
+        raise ValueError(f"--dt must be a positive time step in s, got {args.dt!r}")
+    if args.max_accel is not None and not (args.max_accel > 0):
+        raise ValueError(f"--max-accel must be a positive bound in g, got {args.max_accel!r}")
+    if args.scale_to:
+        target = ScaleTarget.parse(args.scale_to)
+        T1 = float(paper_building().modal().periods.max())
+        period = target.resolved_period(T1)
+        text = f"pga={target.value!r}m/s^2" if period is None else f"sa:{period!r}={target.value!r}m/s^2"
+        opts.append(f"scale_to={text}")
+    return f"{record}?{'&'.join(opts)}" if opts else str(record)
+
+
 def _cmd_records(args) -> int:
+    if args.measures is not None:
+        return _cmd_measures(args)
     rows = list_records()
     if args.json:
         _write_json(args.json, {"records": rows})
@@ -68,8 +135,29 @@ def _cmd_records(args) -> int:
     return 0
 
 
+def _cmd_measures(args) -> int:
+    names = list(RECORDS) if args.measures == "all" else split_records(args.measures)
+    T1 = float(paper_building().modal().periods.max())
+    periods = sorted(set(SPECTRUM_PERIODS) | {round(T1, 4)})
+    rows = []
+    for name in names:
+        motion = load_record(record_arg(args, name))
+        m = intensity_measures(motion, periods)
+        rows.append({"record": name, "name": motion.name, "npts": motion.npts, "dt": motion.dt,
+                     "duration": motion.duration, **m, "T1": T1})  # fmt: skip
+    if args.json:
+        _write_json(args.json, {"measures": rows})
+    print(f"{'record':<24}{'PGA g':>8}{'PGV m/s':>9}{'PGD m':>8}{'Ia m/s':>8}{'D5-95 s':>9}  "
+          + "".join(f"{'Sa(' + format(T, 'g') + ')':>11}" for T in periods) + "   (Sa in g, 5 %)")  # fmt: skip
+    for r in rows:
+        print(f"{r['record'][:23]:<24}{r['pga_g']:>8.4f}{r['pgv']:>9.4f}{r['pgd']:>8.4f}{r['arias']:>8.4f}"
+              f"{r['d5_95']:>9.3f}  " + "".join(f"{r['sa_g'][float(T)]:>11.4f}" for T in periods))  # fmt: skip
+    print(f"T1 = {T1:.4f} s is the paper building's fundamental period.")
+    return 0
+
+
 def _cmd_validate(args) -> int:
-    motion = load_record(args.record)
+    motion = load_record(record_arg(args, args.record))
     if args.duration:
         motion = motion.truncated(args.duration)
     v = validate(motion=motion, timestep=args.timestep)
@@ -104,6 +192,7 @@ def add_paper_parser(subparsers):
     p.add_argument("--no-replays", action="store_true", help="do not write Rerun replays")
     p.add_argument("--no-sweep", action="store_true", help="skip the robustness map (extra perturbation factors)")
     p.add_argument("--json", metavar="FILE", help="also copy summary.json to FILE")
+    add_record_options(p)
     p.set_defaults(func=_cmd_paper)
     return p
 
@@ -113,7 +202,7 @@ def _cmd_paper(args) -> int:
         xi0 = tuple(float(x) for x in args.xi0.split(","))
     except ValueError:
         raise ValueError(f"--xi0 must be comma-separated numbers, got {args.xi0!r}") from None
-    config = PaperConfig(record=args.record, duration=args.duration, timestep=args.timestep,
+    config = PaperConfig(record=record_arg(args, args.record), duration=args.duration, timestep=args.timestep,
                          control_period=args.control_period, observer=args.observer, xi0=xi0,
                          force_limit=args.force_limit, replays=not args.no_replays,
                          **({"sweep": ()} if args.no_sweep else {}))
@@ -215,7 +304,8 @@ def _cmd_compare(args) -> int:
     except ValueError as exc:
         raise ValueError(f"--scales must be a comma list of numbers, got {args.scales!r}") from exc
     start = time.perf_counter()
-    rows = run_suite(ctrls, _csv_list(args.records, "records"), scales, perts, duration=args.duration,
+    records = [record_arg(args, r) for r in split_records(args.records)]
+    rows = run_suite(ctrls, records, scales, perts, duration=args.duration,
                      workers=args.workers, progress=not args.no_progress, disturbance=not args.no_disturbance,
                      timestep=args.timestep, control_period=args.control_period,
                      force_limit=args.force_limit)  # fmt: skip
@@ -268,6 +358,7 @@ def add_compare_parser(subparsers):
     p.add_argument("-o", "--output", default=DEFAULT_OUTPUT, help=f"output folder (default {DEFAULT_OUTPUT})")
     p.add_argument("--json", metavar="FILE", help="also write rows, summary and divergence counts as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_record_options(p)
     p.set_defaults(func=_cmd_compare)
 
 
@@ -303,6 +394,7 @@ def add_replay_parser(subparsers):
                    help="no exogenous disturbance ω0 (default: the paper's exosystem acts on every run)")
     p.add_argument("-o", "--output", default=None, metavar="FILE.rrd",
                    help="output file (default recordings/<controller>_<record>.rrd in the current directory)")
+    add_record_options(p)
     p.set_defaults(func=_cmd_replay)
     return p
 
@@ -312,7 +404,7 @@ def _cmd_replay(args) -> int:
     names = controller_names()
     if name not in names:
         raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(names)}")
-    motion = load_record(args.record)
+    motion = load_record(record_arg(args, args.record))
     if args.duration is not None:
         motion = motion.truncated(args.duration)
     structure = paper_building()
@@ -351,8 +443,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    p = sub.add_parser("records", help="list the shipped ground motions (dt, duration, PGA, source)")
+    p = sub.add_parser("records", help="list the shipped ground motions; --measures: their intensity measures",
+                       description="List the shipped records (dt, duration, PGA, source), or with --measures the "
+                       "intensity measures of records (shipped names, files of any supported format, generator "
+                       "specs): PGA, PGV, PGD, Arias intensity, D5-95 and the 5 %% pseudo-acceleration spectrum.")
+    p.add_argument("--measures", nargs="?", const="all", default=None, metavar="NAME|PATH,...",
+                   help="intensity measures of these records (default: every shipped record)")
     p.add_argument("--json", metavar="FILE", help="also write the list as JSON")
+    add_record_options(p)
     p.set_defaults(func=_cmd_records)
 
     p = sub.add_parser(
@@ -365,6 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timestep", type=float, default=1e-3, help="physics step in s (default 0.001)")
     p.add_argument("--duration", type=float, default=None, help="use only the first DURATION s of the record")
     p.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
+    add_record_options(p)
     p.set_defaults(func=_cmd_validate)
 
     for add in (add_paper_parser, add_design_observer_parser, add_compare_parser, add_replay_parser):

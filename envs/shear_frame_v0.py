@@ -50,7 +50,7 @@ DEFAULT_ACC_REF = 1.0
 #: Keys accepted by ``reset(options=...)``; each overrides the constructor default for that episode only.
 RESET_OPTIONS = (
     "record", "scale", "duration", "tail", "perturbation", "perturbation_which", "disturbance", "xi0",
-    "d0", "d_dot0",
+    "d0", "d_dot0", "scale_to",
 )  # fmt: skip
 
 _CACHE_SIZE = 16  # ground-motion arrays kept per env
@@ -165,7 +165,8 @@ class ShearFrameEnv(gymnasium.Env):
 
     ``reset(seed=..., options=...)`` accepts the keys of :data:`RESET_OPTIONS` (``record``, ``scale``,
     ``duration``, ``tail``, ``perturbation``, ``perturbation_which``, ``disturbance``, ``xi0``, ``d0``,
-    ``d_dot0``); each overrides the constructor's value for that episode only. Simulations are cached per
+    ``d_dot0``, ``scale_to`` — a target such as ``"sa:T1=0.4g"``, T1 the structure's fundamental period, or
+    ``"pga=0.3g"``); each overrides the constructor's value for that episode only. Simulations are cached per
     perturbation (force limit and timestep are fixed per env), ground motions per (record, scale, duration,
     tail), so resets are cheap.
 
@@ -246,6 +247,7 @@ class ShearFrameEnv(gymnasium.Env):
             "xi0": xi0,
             "d0": None,
             "d_dot0": None,
+            "scale_to": None,  # e.g. "sa:T1=0.4g" (T1: this structure's fundamental period) or "pga=0.3g"
         }
 
         self.obs_ground_acc = bool(obs_ground_acc)
@@ -355,12 +357,14 @@ class ShearFrameEnv(gymnasium.Env):
     def _ground(self, sim: ShearFrameSim, s: dict) -> tuple[np.ndarray, str]:
         rec = s["record"]
         rec_key = rec if isinstance(rec, GroundMotion) else str(rec)  # a GroundMotion hashes by identity
-        key = (rec_key, s["scale"], s["duration"], s["tail"])
+        key = (rec_key, s["scale"], s["duration"], s["tail"], s["scale_to"])
         hit = self._motions.get(key)
         if hit is not None:
             self._motions.move_to_end(key)
             return hit
         motion = rec if isinstance(rec, GroundMotion) else load_record(rec)
+        if s["scale_to"] is not None:  # amplitude scaling to a target, then the factor ``scale`` on top
+            motion = motion.scaled_to(s["scale_to"], T1=float(self.structure.modal().periods.max()))
         if s["scale"] != 1.0:
             motion = motion.scaled(s["scale"])
         if s["duration"] is not None:
