@@ -8,10 +8,11 @@ piecewise-linear interpolant of the samples, zero after the last one. The integr
     ü + 2ζω u̇ + ω² u = −ẍg(t),   u(0) = u̇(0) = 0,   ω = 2π/T,
 
 advanced over each step with the matrix exponential of the first-order-hold discretisation (the
-Nigam–Jennings 1969 scheme, exact for a piecewise-linear input). Sa(T) = ω² max_t |u(t)| with the maximum
-taken over a grid of at least ``points_per_period`` (default 20) points per period — the input is refined by
-linear interpolation, which leaves it unchanged — and, after the record, over the free vibration in closed
-form (its first extremum is its largest).
+Nigam–Jennings 1969 scheme, exact for a piecewise-linear input). Sa(T) = ω² max_t |u(t)| is the maximum of
+the continuous response: the response is sampled with at least ``points_per_period`` (default 20) points per
+period (the input refined by linear interpolation, which leaves it unchanged), each sampled peak within 2 % of
+the largest is re-integrated 64 times finer, and after the record the free vibration's peak is taken in
+closed form (its first extremum is its largest).
 
 Why not a library: ``pyrotd`` (Kottke) computes the oscillator response in the frequency domain (FFT of a
 zero-padded record), so its spectrum depends on the padding and is not exact for the record as the
@@ -161,15 +162,48 @@ def _peak_displacement(a: np.ndarray, dt: float, period: float, zeta: float, poi
     if a.size > 2:
         zi = scipy.signal.lfiltic(b, den, y=[u[1], u[0]], x=[a[1], a[0]])
         u[2:], _ = scipy.signal.lfilter(b, den, a[2:], zi=zi)
-    peak = float(np.max(np.abs(u)))
+    peak = _refined_peak(u, a, h, Phi, G0, G1, omega, zeta)
     if free_vibration:
-        if a.size > 2:  # state at the end from the last two displacements
-            v_prev = (u[-1] - Phi[0, 0] * u[-2] - G0[0] * a[-2] - G1[0] * a[-1]) / Phi[0, 1]
-            x_end = Phi @ np.array([u[-2], v_prev]) + G0 * a[-2] + G1 * a[-1]
-        else:
-            x_end = x1
+        x_end = _state(u, a, a.size - 1, Phi, G0, G1)
         peak = max(peak, _free_peak(float(x_end[0]), float(x_end[1]), omega, zeta))
     return peak
+
+
+def _state(u, a, k, Phi, G0, G1) -> np.ndarray:
+    """[u_k, u̇_k] from the displacements: u̇_{k−1} solves the first row of the step k−1 → k."""
+    if k == 0:
+        return np.zeros(2)
+    v_prev = 0.0 if k == 1 else (u[k] - Phi[0, 0] * u[k - 1] - G0[0] * a[k - 1] - G1[0] * a[k]) / Phi[0, 1]
+    return Phi @ np.array([u[k - 1], v_prev]) + G0 * a[k - 1] + G1 * a[k]
+
+
+_SUB = 64  # sub-steps per step when a peak is refined
+
+
+def _refined_peak(u, a, h, Phi, G0, G1, omega, zeta) -> float:
+    """max |u(t)| of the continuous response: the sampled maximum, refined between samples.
+
+    With ≥ 20 points per period a sampled extremum is within 1 − cos(π/20) = 1.2 % of the true one, so the true
+    maximum lies next to a sampled local maximum within 2 % of the sampled maximum; each such one is re-integrated
+    exactly over its two neighbouring steps on a grid 64 times finer (peak error < 3e-6 relative)."""
+    au = np.abs(u)
+    top = float(au.max())
+    if top == 0:
+        return 0.0
+    cand = np.flatnonzero(au >= 0.98 * top)
+    cand = [int(k) for k in cand if (k == 0 or au[k] >= au[k - 1]) and (k == au.size - 1 or au[k] >= au[k + 1])]
+    Ps, S0, S1 = _foh_matrices(omega, zeta, h / _SUB)
+    best = top
+    for k in cand:
+        k0, k1 = max(k - 1, 0), min(k + 1, u.size - 1)
+        x = _state(u, a, k0, Phi, G0, G1)
+        s = np.linspace(0.0, 1.0, _SUB + 1)
+        for j in range(k0, k1):
+            w = a[j] + (a[j + 1] - a[j]) * s
+            for i in range(_SUB):
+                x = Ps @ x + S0 * w[i] + S1 * w[i + 1]
+                best = max(best, abs(float(x[0])))
+    return best
 
 
 def spectral_acceleration(motion, periods, damping: float = DEFAULT_DAMPING, *, points_per_period: int = 20,
