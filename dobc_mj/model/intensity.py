@@ -30,7 +30,6 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
@@ -123,14 +122,18 @@ def significant_duration(motion, start: float = 0.05, end: float = 0.95) -> floa
 
 
 def _foh_matrices(omega: float, zeta: float, h: float):
-    """Φ, Γ0, Γ1 of x_{k+1} = Φ x_k + Γ0 a_k + Γ1 a_{k+1}, x = [u, u̇], exact for a linear a over h."""
-    big = np.zeros((4, 4))
-    big[:2, :2] = [[0.0, 1.0], [-(omega**2), -2 * zeta * omega]]
-    big[1, 2] = -1.0
-    big[2, 3] = 1.0 / h
-    E = scipy.linalg.expm(big * h)
-    Phi, g_int, g_ramp = E[:2, :2], E[:2, 2], E[:2, 3]
-    return Phi, g_int - g_ramp, g_ramp
+    """Φ, Γ0, Γ1 of x_{k+1} = Φ x_k + Γ0 a_k + Γ1 a_{k+1}, x = [u, u̇], exact for a linear a over h.
+
+    Closed form: Φ is the damped free response over h; for a = a0 + r t the particular solution is
+    x_p(t) = [−(a0 + r t)/ω² + 2ζω r/ω⁴, −r/ω²], so x(h) = Φ (x0 − x_p(0)) + x_p(h) (Nigam & Jennings 1969).
+    """
+    sigma, wd = zeta * omega, omega * math.sqrt(1 - zeta * zeta)
+    e, c, s = math.exp(-sigma * h), math.cos(wd * h), math.sin(wd * h)
+    Phi = e * np.array([[c + sigma / wd * s, s / wd], [-(omega**2) / wd * s, c - sigma / wd * s]])
+    w2, k = omega * omega, 2 * sigma / omega**4 / h
+    G0 = -Phi @ np.array([-1 / w2 - k, 1 / (h * w2)]) + np.array([-k, 1 / (h * w2)])
+    G1 = -Phi @ np.array([k, -1 / (h * w2)]) + np.array([-1 / w2 + k, -1 / (h * w2)])
+    return Phi, G0, G1
 
 
 def _free_peak(u0: float, v0: float, omega: float, zeta: float) -> float:

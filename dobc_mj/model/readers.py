@@ -191,15 +191,22 @@ def _table(label: str, lines: list[str], ncols: tuple[int, ...], what: tuple[str
     fixes the column count, which must be one of ``ncols``; every later line must have as many.
     """
     header, data_idx = [], []
-    for i, line in enumerate(lines):
+    first = 0
+    for first, line in enumerate(lines):  # the header: comment and blank lines before the first data line
         s = line.lstrip()
-        if not s or s[0] == "#":
-            if s and not data_idx:
-                header.append((i + 1, s[1:].strip()))
-            continue
-        if s[0] in ",;" and not s.strip(",; \t"):
-            continue
-        data_idx.append(i)
+        if s and s[0] != "#":
+            break
+        if s:
+            header.append((first + 1, s[1:].strip()))
+    else:
+        first = len(lines)
+    values = None
+    if first < len(lines):  # the usual file: every later line is data, parsed in C in one go
+        values = _fast_columns("\n".join(lines[first:]), len(lines) - first, len(_split(lines[first])))
+    if values is not None:
+        data_idx = range(first, len(lines))
+    else:
+        data_idx = [i for i in range(first, len(lines)) if _is_data(lines[i])]
     if not data_idx:
         what_is_there = "is empty" if not lines else "has only comments or blank lines"
         raise ValueError(f"{label}, line {len(lines) + 1}: no data (the file {what_is_there})")
@@ -211,8 +218,9 @@ def _table(label: str, lines: list[str], ncols: tuple[int, ...], what: tuple[str
             f"{label}, line {first + 1}: expected {expected} columns ({', '.join(what)}), found {ncol}: "
             f"{lines[first].strip()!r}"
         )
-    linenos = np.array(data_idx) + 1
-    values = _fast_columns([lines[i] for i in data_idx], ncol)
+    linenos = np.arange(first, len(lines)) + 1 if values is not None else np.array(data_idx) + 1
+    if values is None:
+        values = _fast_columns("\n".join(lines[i] for i in data_idx), len(data_idx), ncol)
     if values is None:  # something is off: the careful parse finds the line and says what
         values = np.array([_parse_row(label, i + 1, lines[i], ncol, what) for i in data_idx], dtype=float)
     if len(values) < 2:
@@ -236,16 +244,20 @@ def _parse_row(label, lineno, line, ncol, what):
     return [_number(_FORTRAN_D.sub("E", tok), label, lineno, w) for tok, w in zip(tokens, names)]
 
 
-def _fast_columns(body_lines: list[str], ncol: int) -> np.ndarray | None:
-    """All data lines parsed in C (numpy), or None when any line needs the careful parse."""
-    text = "\n".join(body_lines)
+def _is_data(line: str) -> bool:
+    s = line.lstrip()
+    return bool(s) and s[0] != "#" and bool(s.strip(",; \t"))
+
+
+def _fast_columns(text: str, nrows: int, ncol: int) -> np.ndarray | None:
+    """All data lines (``text``, ``nrows`` lines) parsed in C (numpy), or None when any needs the careful parse."""
     if "_" in text or "D" in text or "d" in text:
         return None
     try:
         values = np.loadtxt(io.StringIO(text.replace(",", " ").replace(";", " ")), comments="#", ndmin=2)
     except ValueError:
         return None
-    if values.shape != (len(body_lines), ncol) or not np.all(np.isfinite(values)):
+    if values.shape != (nrows, ncol) or not np.all(np.isfinite(values)):
         return None
     return values
 
