@@ -118,7 +118,7 @@ def record_arg(args, record: str) -> str:
         target = ScaleTarget.parse(args.scale_to)
         T1 = float(paper_building().modal().periods.max())
         period = target.resolved_period(T1)
-        text = f"pga={target.value!r}m/s^2" if period is None else f"sa:{period!r}={target.value!r}m/s^2"
+        text = f"pga={target.value:.12g}m/s^2" if period is None else f"sa:{period:.12g}={target.value:.12g}m/s^2"
         opts.append(f"scale_to={text}")
     return f"{record}?{'&'.join(opts)}" if opts else str(record)
 
