@@ -1,7 +1,6 @@
 """Ground motions: Sa(T) against the project's exact solver over 0.05-5 s, and the cost of reading a
 2-million-row file (read once). Run from the repository root: python benchmarks/ground_motions.py"""
 
-import math
 import pathlib
 import sys
 import tempfile

@@ -20,7 +20,7 @@ from gymnasium import spaces
 
 from dobc_mj.control.base import Controller
 from dobc_mj.model.disturbance import Exosystem, paper_exosystem
-from dobc_mj.model.ground_motion import DEFAULT_RECORD, G, GroundMotion, load_record
+from dobc_mj.model.ground_motion import DEFAULT_RECORD, G, GroundMotion, is_generator_spec, load_record
 from dobc_mj.physics.mjcf import scene_xml
 from dobc_mj.physics.simulation import DEFAULT_TIMESTEP, ShearFrameSim
 from dobc_mj.model.structure import Structure, paper_building
@@ -166,7 +166,9 @@ class ShearFrameEnv(gymnasium.Env):
     ``reset(seed=..., options=...)`` accepts the keys of :data:`RESET_OPTIONS` (``record``, ``scale``,
     ``duration``, ``tail``, ``perturbation``, ``perturbation_which``, ``disturbance``, ``xi0``, ``d0``,
     ``d_dot0``, ``scale_to`` — a target such as ``"sa:T1=0.4g"``, T1 the structure's fundamental period, or
-    ``"pga=0.3g"``); each overrides the constructor's value for that episode only. Simulations are cached per
+    ``"pga=0.3g"``); each overrides the constructor's value for that episode only. A generator spec without a
+    seed (``record="kt:pga=0.3g,duration=20"``) draws a new stochastic motion at every reset from the env's
+    seed. Simulations are cached per
     perturbation (force limit and timestep are fixed per env), ground motions per (record, scale, duration,
     tail), so resets are cheap.
 
@@ -356,6 +358,9 @@ class ShearFrameEnv(gymnasium.Env):
 
     def _ground(self, sim: ShearFrameSim, s: dict) -> tuple[np.ndarray, str]:
         rec = s["record"]
+        if is_generator_spec(str(rec).split("?")[0]) and "seed=" not in rec.replace(" ", ""):  # "kt:pga=0.3g"
+            spec, q, query = rec.partition("?")  # a new motion every reset, drawn from the env's seed
+            rec = f"{spec},seed={int(self.np_random.integers(2**31))}{q}{query}"
         rec_key = rec if isinstance(rec, GroundMotion) else str(rec)  # a GroundMotion hashes by identity
         key = (rec_key, s["scale"], s["duration"], s["tail"], s["scale_to"])
         hit = self._motions.get(key)

@@ -104,7 +104,8 @@ CATALOGUE = [
     ("non-uniform dt", "r.txt", "# acceleration in g\n0 0\n0.01 0\n0.02 0\n0.04 0\n0.05 0\n", 5,
      "non-uniform time step: sample 3"),
     ("AT2 NPTS too many values", "r.AT2", AT2 + "  .1  .2  .3  .4\n", 5, "more values than NPTS = 3"),
-    ("AT2 NPTS too few values", "r.AT2", AT2 + "  .1  .2\n", 5, "the file ends after 2 values but line 4 says NPTS = 3"),
+    ("AT2 NPTS too few values", "r.AT2", AT2 + "  .1  .2\n", 5,
+     "the file ends after 2 values but line 4 says NPTS = 3"),
     ("ESM NDATA too few", "r.ASC", esm(ndata=4), 67, "ends after 3 values but line 30 says NDATA = 4"),
     ("ESM NDATA too many", "r.ASC", esm(ndata=2), 67, "more values than NDATA = 2"),
     ("unknown unit", "r.txt", "# acceleration in furlongs/fortnight^2\n0 0\n0.1 0\n", 1, "unknown acceleration unit"),
@@ -265,3 +266,42 @@ def test_env_reset_accepts_a_file_of_every_format_and_a_scale_target():
         assert u.record_name == m.name
     finally:
         env.close()
+
+
+# -------------------------------------------------------------------- random bytes: a clear error or a record
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_SEEDS = [(DATA / f).read_bytes()[:600] for f in FIXTURES] + [b"", b"# acceleration in g\n0 0.1\n0.01 0.2\n"]
+
+
+@settings(max_examples=60, deadline=None, database=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.sampled_from(_SEEDS), cut=st.integers(0, 600), junk=st.binary(max_size=40),
+       suffix=st.sampled_from([".txt", ".AT2", ".V2c", ".EW", ".ASC", ".csv", ""]))  # fmt: skip
+def test_random_bytes_give_a_clear_error_or_a_record(tmp_path, seed, cut, junk, suffix):
+    path = tmp_path / f"r{suffix}"
+    path.write_bytes(seed[:cut] + junk + seed[cut:])
+    try:
+        m = load_record(path, units="g", dt=0.01) if suffix == ".txt" else load_record(path)
+    except ValueError as exc:
+        assert str(exc).startswith(str(path)) and "\n" not in str(exc), str(exc)
+    else:
+        assert np.all(np.isfinite(m.acceleration)) and m.npts >= 2
+
+
+def test_env_draws_a_new_stochastic_motion_every_reset_from_its_seed():
+    import gymnasium
+
+    import dobc_mj.envs  # noqa: F401
+
+    def names(seed):
+        env = gymnasium.make("dobc_mj/ShearFrame-v0", record="kt:pga=0.2g,duration=2", duration=0.1)
+        try:
+            env.reset(seed=seed)
+            return [env.unwrapped.record_name] + [env.reset()[1]["record"] for _ in range(2)]
+        finally:
+            env.close()
+
+    first = names(5)
+    assert len(set(first)) == 3 and all(n.startswith("kt-pga0.2g-duration2-seed") for n in first)
+    assert names(5) == first and names(6) != first

@@ -19,7 +19,8 @@ ZETA = 0.05
 
 def _reference_sa(motion: GroundMotion, T: float, tail_periods: float = 2.0) -> float:
     """Sa from the project's exact solver (matrix exponential, first-order hold) on a grid of >= 200 points per
-    period (sampled peak within 1.3e-4 of the continuous one), a one-storey 'building' M = 1, K = ω², C = 2ζω, ω1 = −ẍg, then free vibration with ẍg = 0."""
+    period (sampled peak within 1.3e-4 of the continuous one), a one-storey 'building' M = 1, K = ω², C = 2ζω,
+    ω1 = −ẍg, then free vibration with ẍg = 0."""
     w = 2 * math.pi / T
     sdof = Structure([[1.0]], [[2 * ZETA * w]], [[w * w]])
     m = max(1, math.ceil(200 * motion.dt / T))

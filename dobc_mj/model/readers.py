@@ -468,7 +468,9 @@ def _counted_values(label, lines, start, npts, says, said_at, stop=None, width=N
         counts.append(len(values))
     if len(values) != npts:
         what = "file" if stop is None else "data block"
-        raise ValueError(f"{label}, line {end}: the {what} ends after {len(values)} values but {said_at} says {says} = {npts}")
+        raise ValueError(
+            f"{label}, line {end}: the {what} ends after {len(values)} values but {said_at} says {says} = {npts}"
+        )
     cum = np.array(counts)
 
     def line_of(k: int) -> int:
@@ -601,7 +603,9 @@ def _sniff_knet(lines: list[str]) -> bool:
 def _parse_knet(label, lines, *, units=None, dt=None, name=None, max_abs=MAX_ABS_ACCELERATION):
     nh = len(_KNET_KEYS)
     if len(lines) < nh:
-        raise ValueError(f"{label}, line {len(lines) + 1}: a K-NET/KiK-net file has {nh} header lines, found {len(lines)}")
+        raise ValueError(
+            f"{label}, line {len(lines) + 1}: a K-NET/KiK-net file has {nh} header lines, found {len(lines)}"
+        )
     head = {}
     for j, key in enumerate(_KNET_KEYS):
         if not lines[j].startswith(key):
