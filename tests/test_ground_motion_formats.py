@@ -62,10 +62,15 @@ def test_nga_west2_line_4_has_the_trailing_comma_and_crlf():
     assert read_at2(DATA / "nga_west2.AT2").source_units == "g"
 
 
-def test_provenance_keeps_station_component_event():
+def test_provenance_keeps_station_component_event(tmp_path):
     assert "TEST STATION, 090" in load_record(DATA / "nga_west2.AT2").provenance
     knet = load_record(DATA / "knet.EW").provenance
     assert "Station Code TST001" in knet and "Dir. E-W" in knet and "mean of the record removed" in knet
+    older = (DATA / "knet.EW").read_text().replace("Lon.  ", "Long. ").replace("Max Acc. (gal) ", "Max. Acc. (gal)")
+    older = older.replace("Dir.              E-W", "Dir.              4")  # KiK-net: channel 4 (surface N-S)
+    kik = tmp_path / "TCGH130007210339.NS2"
+    kik.write_text(older)
+    np.testing.assert_array_equal(load_record(kik).acceleration, load_record(DATA / "knet.EW").acceleration)
     esm = load_record(DATA / "esm.ASC").provenance
     assert "STATION_CODE: TST" in esm and "STREAM: HGE" in esm and "EVENT_ID: EMSC-20000101_0000001" in esm
     assert "Statn No: 02-    0  Code:NP-9999" in load_record(DATA / "cosmos.V2c").provenance

@@ -514,7 +514,7 @@ _COSMOS_LINE1 = re.compile(r"\(Format\s+v\s*0?1\.\d+\s+with\s+(\d+)\s+text\s+lin
 _COSMOS_BLOCK = re.compile(r"^\s*(\d+)\s+(Integer|Real)-header\s+values\s+follow\s+on\s+(\d+)\s+lines", re.IGNORECASE)
 _COSMOS_COMMENTS = re.compile(r"^\s*(\d+)\s+Comment\s+line\(s\)\s+follow", re.IGNORECASE)
 _COSMOS_DATA = re.compile(
-    r"^\s*(\d+)\s+(.*?)\s+pts\b.*?units\s*=\s*([^,(]+?)\s*(?:\(\s*\d+\s*\))?\s*,\s*Format\s*=\s*\(\s*(\d+)\s*[FE](\d+)",
+    r"^\s*(\d+)\s+(.*?)\s+pts\b.*?units\s*=\s*([^,(]+?)\s*(?:\(\s*\d+\s*\))?\s*,\s*Format\s*=\s*\(\s*(?:\d*P\s*,?\s*)?(\d+)\s*[FEG](\d+)",
     re.IGNORECASE,
 )
 #: COSMOS real-header entry (1-based) holding the sampling interval in s (COSMOS format v1.20, Table 4).
@@ -591,9 +591,12 @@ def read_cosmos(path, units=None, *, name=None, max_abs=MAX_ABS_ACCELERATION) ->
 
 
 # -------------------------------------------------------------------- NIED K-NET / KiK-net ASCII
-_KNET_KEYS = ("Origin Time", "Lat.", "Long.", "Depth. (km)", "Mag.", "Station Code", "Station Lat.",
-              "Station Long.", "Station Height(m)", "Record Time", "Sampling Freq(Hz)", "Duration Time(s)",
-              "Dir.", "Scale Factor", "Max. Acc. (gal)", "Last Correction", "Memo.")  # fmt: skip
+# The 17 header keys in columns 1-18; NIED's current K-NET layout writes "Lon.", "Station Lon." and
+# "Max Acc. (gal)", older files and KiK-net "Long.", "Station Long." and "Max. Acc. (gal)".
+_KNET_KEYS = (("Origin Time",), ("Lat.",), ("Lon.", "Long."), ("Depth. (km)",), ("Mag.",), ("Station Code",),
+              ("Station Lat.",), ("Station Lon.", "Station Long."), ("Station Height(m)",), ("Record Time",),
+              ("Sampling Freq(Hz)",), ("Duration Time(s)",), ("Dir.",), ("Scale Factor",),
+              ("Max Acc. (gal)", "Max. Acc. (gal)"), ("Last Correction",), ("Memo.",))  # fmt: skip
 
 
 def _sniff_knet(lines: list[str]) -> bool:
@@ -607,10 +610,14 @@ def _parse_knet(label, lines, *, units=None, dt=None, name=None, max_abs=MAX_ABS
             f"{label}, line {len(lines) + 1}: a K-NET/KiK-net file has {nh} header lines, found {len(lines)}"
         )
     head = {}
-    for j, key in enumerate(_KNET_KEYS):
-        if not lines[j].startswith(key):
-            raise ValueError(f"{label}, line {j + 1}: expected the K-NET header key {key!r}, got {lines[j].strip()!r}")
-        head[key] = lines[j][18:].strip() if len(lines[j]) > 18 else lines[j][len(key) :].strip()
+    for j, keys in enumerate(_KNET_KEYS):
+        key = next((k for k in keys if lines[j].startswith(k)), None)
+        if key is None:
+            raise ValueError(
+                f"{label}, line {j + 1}: expected the K-NET header key {' or '.join(map(repr, keys))}, "
+                f"got {lines[j].strip()!r}"
+            )
+        head[keys[0]] = lines[j][18:].strip() if len(lines[j]) > 18 else lines[j][len(key) :].strip()
     fm = re.fullmatch(r"([0-9.]+)\s*Hz", head["Sampling Freq(Hz)"], re.IGNORECASE)
     if not fm or not float(fm.group(1)) > 0:
         raise ValueError(f"{label}, line 11: sampling frequency {head['Sampling Freq(Hz)']!r} is not '<f>Hz'")
@@ -626,7 +633,7 @@ def _parse_knet(label, lines, *, units=None, dt=None, name=None, max_abs=MAX_ABS
     counts, where = _counted_values(label, lines, nh, _count_knet(lines, nh), "counted", "the data")
     gal = counts * (num / den)
     gal = gal - gal.mean()  # NIED: the recorded offset is not removed in the file; subtract the record's mean
-    keep = ("Origin Time", "Mag.", "Station Code", "Dir.", "Sampling Freq(Hz)", "Scale Factor", "Max. Acc. (gal)")
+    keep = ("Origin Time", "Mag.", "Station Code", "Dir.", "Sampling Freq(Hz)", "Scale Factor", "Max Acc. (gal)")
     prov = "\n".join([f"{k} {head[k]}" for k in keep] + [f"file: {label}", "format: NIED K-NET/KiK-net ASCII",
                       "counts × scale factor, mean of the record removed (offset)"])  # fmt: skip
     motion = _motion(label, gal * 0.01, file_dt, declared, name, prov, where, max_abs)
@@ -650,10 +657,12 @@ def _count_knet(lines, start) -> int:
 def read_knet(path, units=None, *, name=None, max_abs=MAX_ABS_ACCELERATION) -> GroundMotion:
     """Read a NIED K-NET or KiK-net ASCII file (one component: ``.NS``, ``.EW``, ``.UD``, ``.NS1``, …).
 
-    Layout (NIED): 17 header lines, keys in columns 1–18 ("Origin Time", …, "Sampling Freq(Hz) 100Hz", …,
-    "Scale Factor      3920(gal)/6182761", "Max. Acc. (gal)", "Last Correction", "Memo."), then integer counts,
-    eight per line. Acceleration (gal) = counts × the scale factor; NIED asks users to remove the offset,
-    the mean of the whole record, which this reader does (and says in ``provenance``). The sample count must
+    Layout (NIED, "About K-NET ASCII format"): 17 header lines, keys in columns 1–18 ("Origin Time", "Lat.",
+    "Lon." (older files and KiK-net: "Long."), …, "Sampling Freq(Hz) 100Hz", …, "Dir." (a direction, or the
+    KiK-net channel 1–6), "Scale Factor      3920(gal)/6182761", "Max Acc. (gal)" (or "Max. Acc. (gal)"),
+    "Last Correction", "Memo."), then integer counts, eight per line. Acceleration (gal) = counts × the scale
+    factor. The counts carry the recorder's offset; NIED's header maximum is computed after subtracting the
+    average of the whole record, which this reader does too (and says in ``provenance``). The sample count must
     agree with "Duration Time(s)" to within the header's rounding.
     """
     label, lines = read_lines(path)

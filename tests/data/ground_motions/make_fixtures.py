@@ -12,8 +12,9 @@ B = 0.004 g/s, sampled every 0.01 s from t = 0 (400 samples), each written the w
 * ``cosmos.V2c`` — COSMOS V1.20 volume 2: 13 text lines, 100 integer-header values (10I8), 100 real-header
   values (6F13.6, value 34 = dt), comment lines, ``400 acceleration pts, approx 4 secs, units=cm/sec2(04),
   Format=(8F10.5)``, the values in cm/s², ``End-of-data for Chan  1 acceleration``.
-* ``knet.EW`` — NIED K-NET ASCII: 17 header lines with keys in columns 1–18, ``Sampling Freq(Hz) 100Hz``,
-  ``Scale Factor      3920(gal)/6182761``, integer counts eight per line (offset 1234 counts added).
+* ``knet.EW`` — NIED K-NET ASCII (NIED's current layout: ``Lon.``, ``Max Acc. (gal)``): 17 header lines with
+  keys in columns 1–18, ``Sampling Freq(Hz) 100Hz``, ``Scale Factor      3920(gal)/6182761``, integer counts
+  eight per line (``    8009     9006``; an offset of 1234 counts added).
 * ``esm.ASC`` — ESM ASCII: 64 ``KEY: value`` header lines (``SAMPLING_INTERVAL_S: 0.010000``, ``NDATA: 400``,
   ``UNITS: cm/s^2``), one value per line.
 * ``table.csv`` — a header row ``time (s),acceleration (m/s^2)``.
@@ -110,15 +111,15 @@ def knet():
     counts = [round(signal(k) * G * 100 / SCALE) + OFFSET for k in range(N)]
     peak = max(abs(c - sum(counts) / N) for c in counts) * SCALE
     head = [
-        ("Origin Time", "2000/01/01 00:00:00"), ("Lat.", "38.103"), ("Long.", "142.860"),
+        ("Origin Time", "2000/01/01 00:00:00"), ("Lat.", "38.103"), ("Lon.", "142.860"),
         ("Depth. (km)", "24"), ("Mag.", "6.0"), ("Station Code", "TST001"), ("Station Lat.", "38.7284"),
-        ("Station Long.", "141.0217"), ("Station Height(m)", "230"), ("Record Time", "2000/01/01 00:00:15"),
+        ("Station Lon.", "141.0217"), ("Station Height(m)", "230"), ("Record Time", "2000/01/01 00:00:15"),
         ("Sampling Freq(Hz)", "100Hz"), ("Duration Time(s)", "4"), ("Dir.", "E-W"),
-        ("Scale Factor", "3920(gal)/6182761"), ("Max. Acc. (gal)", f"{peak:.3f}"),
+        ("Scale Factor", "3920(gal)/6182761"), ("Max Acc. (gal)", f"{peak:.3f}"),
         ("Last Correction", "2000/01/01 00:00:00"), ("Memo.", ""),
     ]  # fmt: skip
     lines = [f"{k:<18}{v}" for k, v in head]
-    lines += ["".join(f"{c:8d}" for c in counts[i : i + 8]) for i in range(0, N, 8)]
+    lines += ["".join(f"{c:9d}" for c in counts[i : i + 8]).removeprefix(" ") for i in range(0, N, 8)]
     write("knet.EW", "\n".join(lines) + "\n")
 
 
