@@ -22,7 +22,7 @@ from gymnasium import spaces
 from dobc_mj.control.base import Controller
 from dobc_mj.control.registry import make_controller
 from dobc_mj.model.disturbance import Exosystem, paper_exosystem
-from dobc_mj.model.ground_motion import DEFAULT_RECORD, G, GroundMotion, load_record
+from dobc_mj.model.ground_motion import DEFAULT_RECORD, G, GroundMotion, is_generator_spec, load_record
 from dobc_mj.physics.mjcf import scene_xml
 from dobc_mj.physics.simulation import DEFAULT_TIMESTEP, ShearFrameSim
 from dobc_mj.model.structure import Structure, paper_building
@@ -52,7 +52,7 @@ DEFAULT_ACC_REF = 1.0
 #: Keys accepted by ``reset(options=...)``; each overrides the constructor default for that episode only.
 RESET_OPTIONS = (
     "record", "scale", "duration", "tail", "perturbation", "perturbation_which", "disturbance", "xi0",
-    "d0", "d_dot0",
+    "d0", "d_dot0", "scale_to",
 )  # fmt: skip
 
 _CACHE_SIZE = 16  # ground-motion arrays kept per env
@@ -168,7 +168,10 @@ class ShearFrameEnv(gymnasium.Env):
 
     ``reset(seed=..., options=...)`` accepts the keys of :data:`RESET_OPTIONS` (``record``, ``scale``,
     ``duration``, ``tail``, ``perturbation``, ``perturbation_which``, ``disturbance``, ``xi0``, ``d0``,
-    ``d_dot0``); each overrides the constructor's value for that episode only. Simulations are cached per
+    ``d_dot0``, ``scale_to`` — a target such as ``"sa:T1=0.4g"``, T1 the structure's fundamental period, or
+    ``"pga=0.3g"``); each overrides the constructor's value for that episode only. A generator spec without a
+    seed (``record="kt:pga=0.3g,duration=20"``) draws a new stochastic motion at every reset from the env's
+    seed. Simulations are cached per
     perturbation (force limit and timestep are fixed per env), ground motions per (record, scale, duration,
     tail), so resets are cheap.
 
@@ -250,6 +253,7 @@ class ShearFrameEnv(gymnasium.Env):
             "xi0": xi0,
             "d0": None,
             "d_dot0": None,
+            "scale_to": None,  # e.g. "sa:T1=0.4g" (T1: this structure's fundamental period) or "pga=0.3g"
         }
 
         self.obs_ground_acc = bool(obs_ground_acc)
@@ -367,13 +371,18 @@ class ShearFrameEnv(gymnasium.Env):
 
     def _ground(self, sim: ShearFrameSim, s: dict) -> tuple[np.ndarray, str]:
         rec = s["record"]
+        if is_generator_spec(str(rec).split("?")[0]) and "seed=" not in rec.replace(" ", ""):  # "kt:pga=0.3g"
+            spec, q, query = rec.partition("?")  # a new motion every reset, drawn from the env's seed
+            rec = f"{spec},seed={int(self.np_random.integers(2**31))}{q}{query}"
         rec_key = rec if isinstance(rec, GroundMotion) else str(rec)  # a GroundMotion hashes by identity
-        key = (rec_key, s["scale"], s["duration"], s["tail"])
+        key = (rec_key, s["scale"], s["duration"], s["tail"], s["scale_to"])
         hit = self._motions.get(key)
         if hit is not None:
             self._motions.move_to_end(key)
             return hit
         motion = rec if isinstance(rec, GroundMotion) else load_record(rec)
+        if s["scale_to"] is not None:  # amplitude scaling to a target, then the factor ``scale`` on top
+            motion = motion.scaled_to(s["scale_to"], T1=float(self.structure.modal().periods.max()))
         if s["scale"] != 1.0:
             motion = motion.scaled(s["scale"])
         if s["duration"] is not None:
