@@ -37,6 +37,7 @@ from dobc_mj.evaluation.compare import (
     summarize,
     write_outputs,
 )
+from dobc_mj.evaluation.executors import DEFAULT_BACKEND, backend_names
 from dobc_mj.jobs.paper import PaperConfig, run_paper
 from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
 from dobc_mj.model.ground_motion import list_records, load_record
@@ -218,7 +219,7 @@ def _cmd_compare(args) -> int:
     rows = run_suite(ctrls, _csv_list(args.records, "records"), scales, perts, duration=args.duration,
                      workers=args.workers, progress=not args.no_progress, disturbance=not args.no_disturbance,
                      timestep=args.timestep, control_period=args.control_period,
-                     force_limit=args.force_limit)  # fmt: skip
+                     force_limit=args.force_limit, backend=args.backend, address=args.address)  # fmt: skip
     elapsed = time.perf_counter() - start
     paths = write_outputs(rows, args.output, figure=save_compare_figure)
     print(format_table(rows))
@@ -235,6 +236,17 @@ def _cmd_compare(args) -> int:
         print(f"wrote {p}  (json)")
     errors = sum(r["status"] in ("error", "reference diverged") for r in rows)
     return 1 if errors else 0
+
+
+def add_backend_arguments(p) -> None:
+    """``--backend`` and ``--address`` of every sweep (compare, paper, ida)."""
+    p.add_argument("--backend", default=DEFAULT_BACKEND, choices=backend_names(),
+                   help="where the episodes run: serial (this process), local (a process pool, default), ray "
+                   "(a Ray cluster or a local Ray runtime; pip install \"dobc-mj[ray]\"), auto (Ray when a "
+                   "cluster is reachable, else local). Results are the same on every backend")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="Ray cluster address for --backend ray/auto (e.g. auto, ray://head:10001; default: "
+                   "start a local Ray runtime)")
 
 
 def add_compare_parser(subparsers):
@@ -261,6 +273,7 @@ def add_compare_parser(subparsers):
                    f"(default: {default.replace('%', '%%')})")
     p.add_argument("--duration", type=float, default=None, help="use only the first DURATION s of each record")
     p.add_argument("--workers", type=int, default=os.cpu_count(), help="worker processes (default: CPU count)")
+    add_backend_arguments(p)
     p.add_argument("--no-disturbance", action="store_true", help="do not apply the exogenous disturbance ω0")
     p.add_argument("--timestep", type=float, default=1e-3, help="physics step, s (default 0.001)")
     p.add_argument("--control-period", type=float, default=None, help="control period, s (default: the physics step)")

@@ -18,11 +18,9 @@ from __future__ import annotations
 import csv
 import functools
 import math
-import multiprocessing
 import os
 import re
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -138,14 +136,6 @@ def controller_names() -> tuple[str, ...]:
     return names()
 
 
-def _install_controllers(factories: dict) -> None:
-    """Worker initialiser: the user's registrations of the parent process (spawned workers start clean)."""
-    from dobc_mj.control.registry import register_controller
-
-    for name, factory in factories.items():
-        register_controller(name, factory, replace=True)
-
-
 # ---------------------------------------------------------------------------------------------- episodes
 @dataclass(frozen=True)
 class EpisodeTask:
@@ -248,29 +238,12 @@ def run_episode(task: EpisodeTask) -> dict:
         return {"metrics": None, "wall_time": time.perf_counter() - start, "error": f"{type(exc).__name__}: {exc}"}
 
 
-def _execute(tasks: list[EpisodeTask], workers: int, progress: bool) -> dict:
-    from tqdm import tqdm
-
-    results = {}
-    # Longest records first so that the pool is not left waiting on one long episode at the end.
+def _execute(tasks: list[EpisodeTask], executor, progress: bool) -> dict:
+    """``{task: run_episode(task)}`` computed by ``executor`` (:mod:`dobc_mj.evaluation.executors`)."""
+    # Longest records first so that the workers are not left waiting on one long episode at the end.
     order = sorted(tasks, key=lambda k: -_motion(k.record, k.scale, k.duration).duration)
-    with tqdm(total=len(order), desc="compare", unit="episode", disable=not progress, mininterval=0.5) as bar:
-        if workers <= 1:
-            for task in order:
-                results[task] = run_episode(task)
-                bar.update(1)
-            return results
-        # spawn: workers start clean (no inherited threads or MuJoCo state) and import what they need.
-        ctx = multiprocessing.get_context("spawn")
-        from dobc_mj.control.registry import registered_factories
-
-        with ProcessPoolExecutor(max_workers=min(workers, len(order)), mp_context=ctx,
-                                 initializer=_install_controllers, initargs=(registered_factories(),)) as pool:
-            futures = {pool.submit(run_episode, task): task for task in order}
-            for fut in as_completed(futures):
-                results[futures[fut]] = fut.result()
-                bar.update(1)
-    return results
+    results = executor.map(run_episode, order, desc="compare", unit="episode", progress=progress)
+    return dict(zip(order, results))
 
 
 #: Columns of a result row, in table order.
@@ -332,6 +305,8 @@ def run_suite(
     timestep: float = 1e-3,
     control_period: float | None = None,
     force_limit: float | None = None,
+    backend=None,
+    address: str | None = None,
 ) -> list[dict]:
     """Run every (controller × record × scale × perturbation) episode and its uncontrolled reference.
 
@@ -349,7 +324,8 @@ def run_suite(
     duration : float, s, optional
         Truncate every record (quick runs).
     workers : int, optional
-        Worker processes (default ``os.cpu_count()``; 1 runs in this process).
+        Worker processes of the local backend (default ``os.cpu_count()``; 1 runs in this process); CPUs of a
+        local Ray runtime.
     progress : bool
         tqdm bar over episodes.
     disturbance : bool
@@ -360,6 +336,12 @@ def run_suite(
         Physics step and control period (default: the physics step).
     force_limit : float, N, optional
         Actuator saturation for every controller.
+    backend : str or Executor, optional
+        Where the episodes run: a name of :func:`dobc_mj.evaluation.executors.backend_names` (default
+        ``"local"``) or an open :class:`~dobc_mj.evaluation.executors.Executor` (kept open). The rows are
+        the same bit for bit on every backend.
+    address : str, optional
+        Ray cluster address for ``backend="ray"`` / ``"auto"``.
 
     Notes
     -----
@@ -408,7 +390,13 @@ def run_suite(
     plan = [(c, EpisodeTask(c, r, s, p, **common)) for c in controllers for r in records for s in scales for p in perts]
     refs = {t.episode: t.reference() for _, t in plan}
     tasks = list(refs.values()) + [t for c, t in plan if c != "uncontrolled"]
-    results = _execute(tasks, workers, progress)
+    from dobc_mj.evaluation.executors import Executor, make_executor
+
+    if isinstance(backend, Executor):
+        results = _execute(tasks, backend, progress)
+    else:
+        with make_executor(backend, min(workers, len(tasks)), address=address) as executor:
+            results = _execute(tasks, executor, progress)
     rows = []
     for c, t in plan:
         ref = results[refs[t.episode]]
