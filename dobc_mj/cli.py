@@ -37,7 +37,7 @@ from dobc_mj.evaluation.compare import (
     summarize,
     write_outputs,
 )
-from dobc_mj.evaluation.executors import DEFAULT_BACKEND, backend_names
+from dobc_mj.evaluation.executors import DEFAULT_BACKEND, backend_names, make_executor
 from dobc_mj.jobs.paper import PaperConfig, run_paper
 from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
 from dobc_mj.model.ground_motion import list_records, load_record
@@ -105,6 +105,8 @@ def add_paper_parser(subparsers):
     p.add_argument("--no-replays", action="store_true", help="do not write Rerun replays")
     p.add_argument("--no-sweep", action="store_true", help="skip the robustness map (extra perturbation factors)")
     p.add_argument("--json", metavar="FILE", help="also copy summary.json to FILE")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    add_backend_arguments(p)
     p.set_defaults(func=_cmd_paper)
     return p
 
@@ -120,7 +122,8 @@ def _cmd_paper(args) -> int:
                          **({"sweep": ()} if args.no_sweep else {}))
     out = Path(args.output)
     print(f"dobc-mj paper: writing into {out.resolve()}")
-    summary = run_paper(config, out, recordings=args.recordings, progress=True)
+    with make_executor(args.backend, args.workers, address=args.address) as executor:
+        summary = run_paper(config, out, recordings=args.recordings, progress=True, executor=executor)
     print()
     for c in summary["claims"]:
         print(f"[{c['verdict']}] {c['claim']}\n    {c['measured']}")

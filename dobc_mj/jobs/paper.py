@@ -15,6 +15,7 @@ Rerun replays of the controlled runs.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import sys
 import time
@@ -118,71 +119,146 @@ def _cases(config: PaperConfig) -> list[tuple[str, str, float, str]]:
     return cases
 
 
-def _simulate(config: PaperConfig, progress: bool) -> tuple[list[PaperCase], object, object]:
-    from dobc_mj.control.registry import make_controller, make_observer_design
-
-    nominal = paper_building()
-    motion = load_record(config.record)
-    if config.duration:
-        motion = motion.truncated(config.duration)
-    exo = paper_exosystem(np.asarray(config.xi0, float))
-    design = make_observer_design(nominal, config.observer)
-    specs = _cases(config)
-    out = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(specs), desc="dobc-mj paper", unit="case")
-    for key, label, factor, reading in specs:
-        plant = nominal if factor == 0 else nominal.perturbed(factor, reading)
-        sim = ShearFrameSim(plant, timestep=config.timestep, force_limit=config.force_limit)
-        unc = sim.run_record(motion, exosystem=exo)
-        ctl = make_controller("dobc-tsmc", nominal, observer=config.observer)
-        res = sim.run_record(motion, controller=ctl, control_period=config.control_period, exosystem=exo)
-        out.append(PaperCase(key, label, factor, reading, plant, unc, res))
-        if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
-    return out, motion, design
+# ------------------------------------------------------------------------------------------- simulations
+# Every simulation of the job is a small picklable task run by an executor (dobc_mj.evaluation.executors):
+# the cases' uncontrolled and controlled episodes one by one, the robustness map's extra plants (same
+# building, the one compiled DOBC+TSMC law) in lockstep through the batched path, a chunk per worker.
+@functools.lru_cache(maxsize=4)
+def _inputs(record: str, duration: float | None, xi0: tuple):
+    motion = load_record(record)
+    if duration:
+        motion = motion.truncated(duration)
+    return paper_building(), motion, paper_exosystem(np.asarray(xi0, float))
 
 
-def _robustness_map(config: PaperConfig, cases: list[PaperCase], motion, progress: bool) -> list[dict]:
-    """Stability and peak response of DOBC+TSMC over perturbation factors × readings (controlled runs only)."""
+def _controller(config: PaperConfig, nominal: Structure):
     from dobc_mj.control.registry import make_controller
 
-    nominal = paper_building()
-    exo = paper_exosystem(np.asarray(config.xi0, float))
-    done = {(c.factor, c.reading): c.controlled for c in cases}
-    factors = sorted(set(config.sweep) | {c.factor for c in cases})
-    todo = [(f, r) for f in factors for r in config.readings if (f, r) not in done and not (f == 0 and (0.0, "MCK") in done)]
-    bar = None
-    if progress and todo:
-        from tqdm import tqdm
+    return make_controller("dobc-tsmc", nominal, observer=config.observer)
 
-        bar = tqdm(total=len(todo), desc="robustness map", unit="run")
+
+@dataclass(frozen=True)
+class _Episode:
+    """One run of a case: the plant ``nominal.perturbed(factor, reading)``, uncontrolled or DOBC+TSMC."""
+
+    config: PaperConfig
+    factor: float
+    reading: str
+    controlled: bool
+
+    def run(self) -> SimResult:
+        cfg = self.config
+        nominal, motion, exo = _inputs(cfg.record, cfg.duration, tuple(cfg.xi0))
+        plant = nominal if self.factor == 0 else nominal.perturbed(self.factor, self.reading)
+        sim = ShearFrameSim(plant, timestep=cfg.timestep, force_limit=cfg.force_limit)
+        if not self.controlled:
+            return sim.run_record(motion, exosystem=exo)
+        return sim.run_record(motion, controller=_controller(cfg, nominal), control_period=cfg.control_period,
+                              exosystem=exo)  # fmt: skip
+
+
+def _map_row(factor: float, reading: str, res: SimResult) -> dict:
+    div = res.divergence
+    return {
+        "factor": factor, "reading": reading, "diverged": div is not None,
+        "diverged_at_s": None if div is None else div.time,
+        "diverged_storey": None if div is None else div.storey,
+        "peak_d4_m": None if div is not None else float(np.max(np.abs(res.d[:, -1]))),
+        "peak_U_MN": None if div is not None else float(np.max(np.abs(res.U)) / 1e6),
+    }  # fmt: skip
+
+
+def _run_batch():
+    try:  # the batched sweep's module (physics.batch) once the kernels are split; physics.kernels before
+        from dobc_mj.physics.batch import run_batch
+    except ImportError:
+        from dobc_mj.physics.kernels import run_batch
+    return run_batch
+
+
+@dataclass(frozen=True)
+class _MapChunk:
+    """Robustness-map plants run together by the batched path (``run_batch``), one thread per chunk.
+
+    A plant the batch stops (divergence) is run again alone by :class:`ShearFrameSim` up to its stop, so
+    that its time, storey and reason come from the one divergence rule (``ShearFrameSim.check``).
+    """
+
+    config: PaperConfig
+    plants: tuple  # ((factor, reading), ...)
+
+    def run(self) -> list[dict]:
+        cfg = self.config
+        nominal, motion, exo = _inputs(cfg.record, cfg.duration, tuple(cfg.xi0))
+        plants = [nominal.perturbed(f, r) for f, r in self.plants]
+        _, ground = ShearFrameSim(nominal, timestep=cfg.timestep).ground_on_grid(motion)
+        res = _run_batch()(plants, ground, _controller(cfg, nominal), exosystem=exo,
+                           control_period=cfg.control_period, timestep=cfg.timestep, force_limit=cfg.force_limit,
+                           nthread=1)  # fmt: skip
+        rows = []
+        for i, (f, r) in enumerate(self.plants):
+            if res.diverged[i]:
+                rows.append(_map_row(f, r, _Episode(cfg, f, r, True).run()))
+            else:
+                rows.append({"factor": f, "reading": r, "diverged": False, "diverged_at_s": None,
+                             "diverged_storey": None, "peak_d4_m": float(np.max(np.abs(res.d[i, :, -1]))),
+                             "peak_U_MN": float(np.max(np.abs(res.U_applied[i])) / 1e6)})  # fmt: skip
+        return rows
+
+
+def _run_task(task):
+    """Executor entry point (module level, picklable)."""
+    return task.run()
+
+
+def _map_plan(config: PaperConfig) -> tuple[list[float], list[tuple[float, str]]]:
+    """The robustness map's factors, and the (factor, reading) plants the cases do not already run."""
+    done = {(f, r) for _, _, f, r in _cases(config)}
+    factors = sorted(set(config.sweep) | {f for f, _ in done})
+    todo = [(f, r) for f in factors for r in config.readings if (f, r) not in done and f != 0]
+    return factors, todo
+
+
+def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[PaperCase], object, object, list]:
+    """Every simulation of the job through ``executor`` (default: the local pool).
+
+    Returns the cases, the record, the observer design and the robustness map's extra rows (by plant).
+    """
+    from dobc_mj.control.registry import make_observer_design
+    from dobc_mj.evaluation.executors import Executor, make_executor
+
+    nominal, motion, _ = _inputs(config.record, config.duration, tuple(config.xi0))
+    design = make_observer_design(nominal, config.observer)
+    specs = _cases(config)
+    _, todo = _map_plan(config) if config.sweep else ([], [])
+    own = not isinstance(executor, Executor)
+    ex = make_executor(executor) if own else executor
+    try:
+        nchunk = max(1, min(ex.workers, len(todo)))
+        chunks = [_MapChunk(config, tuple(todo[j::nchunk])) for j in range(nchunk)] if todo else []
+        episodes = [_Episode(config, f, r, c) for _, _, f, r in specs for c in (True, False)]
+        # The longest tasks first (the batched chunks, then the controlled runs) so no worker idles at the end.
+        results = ex.map(_run_task, chunks + episodes, desc="dobc-mj paper", unit="task", progress=progress)
+    finally:
+        if own:
+            ex.close()
+    runs = dict(zip(((e.factor, e.reading, e.controlled) for e in episodes), results[len(chunks):]))
+    out = [PaperCase(key, label, f, r, nominal if f == 0 else nominal.perturbed(f, r), runs[(f, r, False)],
+                     runs[(f, r, True)]) for key, label, f, r in specs]  # fmt: skip
+    extra = [row for rows in results[: len(chunks)] for row in rows]
+    return out, motion, design, extra
+
+
+def _robustness_map(config: PaperConfig, cases: list[PaperCase], extra: list[dict]) -> list[dict]:
+    """Stability and peak response of DOBC+TSMC over perturbation factors × readings (controlled runs only)."""
+    done = {(c.factor, c.reading): c.controlled for c in cases}
+    ran = {(row["factor"], row["reading"]): row for row in extra}
+    factors, _ = _map_plan(config)
     rows = []
     for f in factors:
         for r in config.readings:
             res = done.get((f, r)) or (done.get((0.0, "MCK")) if f == 0 else None)
-            if res is None:
-                plant = nominal.perturbed(f, r)
-                sim = ShearFrameSim(plant, timestep=config.timestep, force_limit=config.force_limit)
-                res = sim.run_record(motion, controller=make_controller("dobc-tsmc", nominal, observer=config.observer),
-                                     control_period=config.control_period, exosystem=exo)
-                if bar is not None:
-                    bar.update(1)
-            div = res.divergence
-            rows.append({
-                "factor": f, "reading": r, "diverged": div is not None,
-                "diverged_at_s": None if div is None else div.time,
-                "diverged_storey": None if div is None else div.storey,
-                "peak_d4_m": None if div is not None else float(np.max(np.abs(res.d[:, -1]))),
-                "peak_U_MN": None if div is not None else float(np.max(np.abs(res.U)) / 1e6),
-            })
-    if bar is not None:
-        bar.close()
+            rows.append(dict(ran[(f, r)]) if res is None else _map_row(f, r, res))
     return rows
 
 
@@ -505,16 +581,20 @@ def _report(summary: dict, figures: dict[str, str]) -> str:
 
 
 def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj-output/paper", *,
-              recordings: Path | str | None = "recordings", progress: bool = True) -> dict:
+              recordings: Path | str | None = "recordings", progress: bool = True, executor=None) -> dict:
     """Run the paper's simulation section and write figures, report, JSON and replays into ``output``.
+
+    ``executor`` runs the simulations: a backend name of :mod:`dobc_mj.evaluation.executors` or an open
+    :class:`~dobc_mj.evaluation.executors.Executor` (default: the local process pool). The numbers do not
+    depend on it.
 
     Returns the summary dict written to ``summary.json``.
     """
     start = time.perf_counter()
     folder = Path(output)
     folder.mkdir(parents=True, exist_ok=True)
-    cases, motion, design = _simulate(config, progress)
-    robustness = _robustness_map(config, cases, motion, progress) if config.sweep else []
+    cases, motion, design, extra = _simulate(config, progress, executor)
+    robustness = _robustness_map(config, cases, extra) if config.sweep else []
     by_key = {c.key: c for c in cases}
     nom = by_key["nominal"]
     rows = {c.key: {"label": c.label, "factor": c.factor, "reading": c.reading} | _metrics_row(c) for c in cases}

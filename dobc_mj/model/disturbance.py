@@ -15,6 +15,9 @@ PAPER_V = np.diag([8.0, 2.0, 3.0, 5.0]) * 1e4
 #: ξ(0) is not given in the paper. Default: all ones, so every storey sees a disturbance of 2e4–8e4 N
 #: (a harmonic part at √30 rad/s plus decaying parts). Configurable everywhere ξ(0) is used.
 DEFAULT_XI0 = np.ones(4)
+#: Samples per block of the uniform-grid evaluation of :meth:`Exosystem.xi`.
+_BLOCK = 128
+_GRID_CACHE: dict = {}  # (W, ξ0, t0, h, N) → ξ on that grid (the last few)
 for _a in (PAPER_W, PAPER_V, DEFAULT_XI0):
     _a.setflags(write=False)
 
@@ -54,24 +57,44 @@ class Exosystem:
             object.__setattr__(self, name, a)
 
     def xi(self, t) -> np.ndarray:
-        """ξ(t) = exp(W t) ξ(0); ``t`` scalar → (q,), (N,) → (N, q)."""
+        """ξ(t) = exp(W t) ξ(0); ``t`` scalar → (q,), (N,) → (N, q).
+
+        On a uniform grid t_k = t_0 + k h (the simulation's case) ξ follows the exact one-step recurrence
+        ξ_{k+1} = e^{W h} ξ_k, evaluated a block of :data:`_BLOCK` samples at a time: ξ_{mB+j} = e^{W h j} ξ_{mB}
+        (one matrix product per block, e^{W h j} = e^{W h} e^{W h (j−1)}) and ξ_{(m+1)B} = e^{W h B} ξ_{mB}. No per-sample ``expm``, no Python
+        loop over samples; round-off grows with the number of blocks (~N/B · 1e-16), not of samples.
+        """
         t = np.asarray(t, dtype=float)
         if t.ndim == 0:
             return scipy.linalg.expm(self.W * float(t)) @ self.xi0
         flat = t.reshape(-1)
-        out = np.empty((flat.size, self.xi0.size))
+        q = self.xi0.size
         steps = np.diff(flat)
         if flat.size > 2 and np.allclose(steps, steps[0], rtol=1e-9, atol=1e-15):
-            # Uniform grid: ξ_{k+1} = exp(W h) ξ_k (round-off grows ~k·1e-16, negligible).
-            Phi = scipy.linalg.expm(self.W * steps[0])
+            h = float(steps[0])
+            key = (self.W.tobytes(), self.xi0.tobytes(), float(flat[0]), h, flat.size)
+            if key in _GRID_CACHE:  # every episode of a sweep asks for the same grid
+                return _GRID_CACHE[key].copy().reshape(t.shape + (q,))
+            B = min(_BLOCK, flat.size)
+            powers = np.empty((B, q, q))  # e^{W h j}, j < B
+            powers[0] = np.eye(q)
+            Phi = scipy.linalg.expm(self.W * h)
+            for j in range(1, B):
+                powers[j] = Phi @ powers[j - 1]
+            Phi_B = Phi @ powers[B - 1]
+            nblock = -(-flat.size // B)
+            starts = np.empty((nblock, q))
             xi = scipy.linalg.expm(self.W * flat[0]) @ self.xi0
-            for k in range(flat.size):
-                out[k] = xi
-                xi = Phi @ xi
+            for m in range(nblock):
+                starts[m] = xi
+                xi = Phi_B @ xi
+            out = np.einsum("jpq,mq->mjp", powers, starts).reshape(nblock * B, q)[: flat.size]
+            if len(_GRID_CACHE) >= 8:
+                _GRID_CACHE.pop(next(iter(_GRID_CACHE)))
+            _GRID_CACHE[key] = out.copy()
         else:
-            for k, tk in enumerate(flat):
-                out[k] = scipy.linalg.expm(self.W * tk) @ self.xi0
-        return out.reshape(t.shape + (self.xi0.size,))
+            out = np.stack([scipy.linalg.expm(self.W * tk) @ self.xi0 for tk in flat]) if flat.size else np.empty((0, q))
+        return out.reshape(t.shape + (q,))
 
     def omega0(self, t) -> np.ndarray:
         """ω0(t) = V ξ(t), N; shape like :meth:`xi` with n columns."""
