@@ -31,7 +31,7 @@ from dobc_mj.evaluation.metrics import benchmark_criteria, response_metrics
 from dobc_mj.physics.simulation import ShearFrameSim, SimResult
 from dobc_mj.model.structure import Structure, paper_building
 from dobc_mj.model.units import G
-from dobc_mj.viz.figures import paper_figures, save_figure
+from dobc_mj.viz.figures import paper_figures, save_figure_task
 
 __all__ = ["PaperConfig", "PaperCase", "run_paper", "CLAIM_THRESHOLDS"]
 
@@ -593,6 +593,10 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
     start = time.perf_counter()
     folder = Path(output)
     folder.mkdir(parents=True, exist_ok=True)
+    from dobc_mj.evaluation.executors import Executor, make_executor
+
+    own_executor = not isinstance(executor, Executor)
+    executor = make_executor(executor) if own_executor else executor  # one warm pool for simulations and figures
     cases, motion, design, extra = _simulate(config, progress, executor)
     robustness = _robustness_map(config, cases, extra) if config.sweep else []
     by_key = {c.key: c for c in cases}
@@ -623,8 +627,13 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
         "command": " ".join(sys.argv),
     }
     figures = {}
-    for name, fig in paper_figures(cases, th2, config.factors).items():
-        save_figure(fig, folder / name)
+    drawn = paper_figures(cases, th2, config.factors, note=_figure_note(config, motion), force_limit=config.force_limit)
+    # Drawing and encoding is the figures' cost: the workers of the simulations do it, one figure each.
+    executor.map(save_figure_task, [(fig, folder / name) for name, fig in drawn.items()], desc="figures",
+                 unit="figure", progress=False)
+    if own_executor:
+        executor.close()
+    for name in drawn:
         figures[name.removesuffix(".png")] = name
     summary["figures"] = figures
     if config.replays and recordings is not None:
@@ -633,6 +642,15 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
     (folder / "report.md").write_text(_report(summary, figures))
     return summary
+
+
+def _figure_note(config: PaperConfig, motion) -> str:
+    """What every figure was run with: record, PGA, ω0, model, step."""
+    xi0 = ", ".join(f"{x:g}" for x in config.xi0)
+    return (f"{motion.name}, PGA {motion.pga_g:.3f} g, {motion.duration:.2f} s · ω0 = V ξ with the paper's W, V, "
+            f"ξ(0) = ({xi0}) · observer: {config.observer} · MuJoCo RK4, h = {config.timestep * 1e3:g} ms, "
+            f"control every {config.control_period * 1e3:g} ms · force limit: {_fmt_force(config.force_limit)} · "
+            "controller designed on the nominal model")
 
 
 def _replays(cases: list[PaperCase], folder: Path) -> list[str]:

@@ -16,7 +16,7 @@ from dobc_mj.evaluation.metrics import CRITERIA
 from dobc_mj.model.structure import paper_building
 from dobc_mj.model.units import G
 
-__all__ = ["paper_figures", "compare_figure", "save_figure", "save_compare_figure"]
+__all__ = ["paper_figures", "compare_figure", "save_figure", "save_figure_task", "save_compare_figure", "envelope"]
 
 
 def _subplots(*args, constrained_layout: bool = False, **kwargs):
@@ -30,12 +30,74 @@ def save_figure(fig: Figure, path, dpi: int = 110) -> None:
     fig.savefig(path, dpi=dpi)
 
 
-def paper_figures(cases, th2: dict, factors) -> dict[str, Figure]:
+def save_figure_task(task) -> str:
+    """``save_figure(*task)`` for an executor: a (picklable) figure drawn and written in a worker."""
+    fig, path = task
+    save_figure(fig, path)
+    return str(path)
+
+
+#: Time series longer than this are drawn through their min/max envelope (:func:`envelope`).
+ENVELOPE_BINS = 2000
+#: Phase-plane curves longer than this are drawn through every k-th sample.
+CURVE_POINTS = 8000
+
+
+def envelope(t: np.ndarray, y: np.ndarray, bins: int = ENVELOPE_BINS) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of ``y(t)`` a plot can show: in each of ``bins`` consecutive slices, its min and its max.
+
+    A line through them covers exactly the pixels of the full line as long as a slice is narrower than a
+    pixel column (2000 slices for a figure < 2000 px wide), at a fraction of the drawing cost. Short series
+    are returned as they are.
+
+    Parameters
+    ----------
+    t : (N,) ndarray
+    y : (N,) ndarray
+
+    Returns
+    -------
+    t, y : (M,) ndarray, M ≤ 2 · bins + 2
+    """
+    t, y = np.asarray(t), np.asarray(y)
+    N = y.size
+    if N <= 4 * bins:
+        return t, y
+    width = -(-N // bins)
+    rows = -(-N // width)
+    padded = np.concatenate([y, np.full(rows * width - N, y[-1])]).reshape(rows, width)  # pad: a real value
+    base = np.arange(rows) * width
+    keep = np.unique(np.concatenate([[0, N - 1], base + np.argmin(padded, axis=1), base + np.argmax(padded, axis=1)]))
+    keep = keep[keep < N]
+    return t[keep], y[keep]
+
+
+def _thin(*arrays, points: int = CURVE_POINTS):
+    """Every k-th sample (and the last) of parametric curves, so that at most ~``points`` remain."""
+    N = arrays[0].shape[0]
+    k = max(1, -(-N // points))
+    if k == 1:
+        return arrays
+    idx = np.unique(np.append(np.arange(0, N, k), N - 1))
+    return tuple(a[idx] for a in arrays)
+
+
+def _series(ax, t, y, **kwargs):
+    """A dense time series: its envelope, rasterised in vector outputs."""
+    return ax.plot(*envelope(t, y), rasterized=True, **kwargs)
+
+
+def paper_figures(cases, th2: dict, factors, *, note: str | None = None,
+                  force_limit: float | None = None) -> dict[str, Figure]:  # fmt: skip
     """The paper job's figures (Fig. 1–5 equivalents and the control forces), by file name.
 
     ``cases`` are the paper job's cases (``key``, ``label``, ``factor``, ``controlled``, ``uncontrolled``),
     ``th2`` its Theorem 2 numbers (``Delta``, ``region_d_m``, ``region_d_dot_mps``), ``factors`` the
-    perturbation factors of Fig. 2 and 3.
+    perturbation factors of Fig. 2 and 3. ``note`` (e.g. record, PGA, ω0) is printed at the foot of every
+    figure; ``force_limit`` (N) draws the actuator capacity on the control-force figure.
+
+    Dense series are drawn through their min/max envelope (:func:`envelope`: the same pixels, ~15 × fewer
+    points) and rasterised in vector formats.
     """
 
     by_key = {c.key: c for c in cases}
@@ -43,12 +105,17 @@ def paper_figures(cases, th2: dict, factors) -> dict[str, Figure]:
     figures: dict[str, Figure] = {}
 
     def save(fig, name):
-        fig.tight_layout()
+        # The tight layout runs when the figure is drawn (saved), in one pass with the drawing.
+        if note:
+            fig.text(0.005, 0.005, note, fontsize=6.5, color="0.35", ha="left", va="bottom")
+            fig.set_layout_engine("tight", rect=(0, 0.035, 1, 1))
+        else:
+            fig.set_layout_engine("tight")
         figures[name] = fig
 
     def disp(ax, case, i, title):
-        ax.plot(case.uncontrolled.t, case.uncontrolled.d[:, i] * 100, color="0.6", lw=0.8, label="uncontrolled")
-        ax.plot(case.controlled.t, case.controlled.d[:, i] * 100, color="C3", lw=0.9, label="DOBC+TSMC")
+        _series(ax, case.uncontrolled.t, case.uncontrolled.d[:, i] * 100, color="0.6", lw=0.8, label="uncontrolled")
+        _series(ax, case.controlled.t, case.controlled.d[:, i] * 100, color="C3", lw=0.9, label="DOBC+TSMC")
         if case.controlled.diverged:
             ax.axvline(case.controlled.divergence.time, color="k", ls=":", lw=1)
             ax.text(case.controlled.divergence.time, 0, " diverged", fontsize=8, va="bottom")
@@ -79,13 +146,24 @@ def paper_figures(cases, th2: dict, factors) -> dict[str, Figure]:
     res = nom.controlled
     fig, axes = _subplots(2, 1, figsize=(8, 5.5), sharex=True)
     e = res.omega0 - res.diagnostics["omega0_hat"]
+    # (a) on a log scale: the transient of the first second and the small error after it both show.
     for i in range(e.shape[1]):
-        axes[0].plot(res.t, e[:, i] / 1e3, lw=0.8, label=f"storey {i + 1}")
-        axes[1].plot(res.t, res.omega0[:, i] / 1e3, lw=0.8, color=f"C{i}")
-        axes[1].plot(res.t, res.diagnostics["omega0_hat"][:, i] / 1e3, lw=0.8, ls="--", color=f"C{i}")
-    axes[0].set_ylabel("ω0 − ω̂0 (kN)")
-    axes[0].set_title("(a) estimation error of the disturbance observer", fontsize=9)
-    axes[0].legend(fontsize=8, ncol=4)
+        _series(axes[0], res.t, np.maximum(np.abs(e[:, i]), 1e-3) / 1e3, lw=0.8, label=f"storey {i + 1}")
+        _series(axes[1], res.t, res.omega0[:, i] / 1e3, lw=0.8, color=f"C{i}")
+        _series(axes[1], res.t, res.diagnostics["omega0_hat"][:, i] / 1e3, lw=0.8, ls="--", color=f"C{i}")
+    axes[0].set_yscale("log")
+    axes[0].set_ylabel("|ω0 − ω̂0| (kN, log)")
+    axes[0].set_title("(a) estimation error of the disturbance observer (inset: the first second, linear)", fontsize=9)
+    axes[0].legend(fontsize=7, ncol=4, loc="upper right")
+    first = res.t <= min(1.0, res.t[-1])
+    inset = axes[0].inset_axes((0.08, 0.08, 0.36, 0.5))
+    for i in range(e.shape[1]):
+        inset.plot(res.t[first], e[first, i] / 1e3, lw=0.7, color=f"C{i}")
+    inset.set_xlim(0, res.t[first][-1])
+    inset.tick_params(labelsize=6)
+    inset.set_xlabel("t (s)", fontsize=6, labelpad=1)
+    inset.set_ylabel("ω0 − ω̂0 (kN)", fontsize=6, labelpad=1)
+    inset.grid(alpha=0.3)
     axes[1].set_ylabel("ω0 (solid), ω̂0 (dashed) (kN)")
     axes[1].set_xlabel("t (s)")
     for ax in axes:
@@ -95,8 +173,8 @@ def paper_figures(cases, th2: dict, factors) -> dict[str, Figure]:
     fig, ax = _subplots(figsize=(8, 3.5))
     s = res.diagnostics["s"]
     for i in range(s.shape[1]):
-        ax.plot(res.t, s[:, i], lw=0.8, label=f"s{i + 1}")
-    ax.plot(res.t, np.linalg.norm(s, axis=1), color="k", lw=1, label="‖s‖")
+        _series(ax, res.t, s[:, i], lw=0.8, label=f"s{i + 1}")
+    _series(ax, res.t, np.linalg.norm(s, axis=1), color="k", lw=1, label="‖s‖")
     ax.axhline(th2["Delta"], color="k", ls=":", lw=1, label=f"Δ = {th2['Delta']:.3g}")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("s (m)")
@@ -107,8 +185,9 @@ def paper_figures(cases, th2: dict, factors) -> dict[str, Figure]:
 
     fig, axes = _subplots(1, 2, figsize=(9, 4))
     for ax, i in zip(axes, (3, 0)):
-        ax.plot(nom.uncontrolled.d[:, i] * 100, nom.uncontrolled.d_dot[:, i], color="0.7", lw=0.5, label="uncontrolled")
-        ax.plot(res.d[:, i] * 100, res.d_dot[:, i], color="C3", lw=0.7, label="DOBC+TSMC")
+        ax.plot(*_thin(nom.uncontrolled.d[:, i] * 100, nom.uncontrolled.d_dot[:, i]), color="0.7", lw=0.5,
+                label="uncontrolled", rasterized=True)
+        ax.plot(*_thin(res.d[:, i] * 100, res.d_dot[:, i]), color="C3", lw=0.7, label="DOBC+TSMC", rasterized=True)
         dm, vm = th2["region_d_m"][i] * 100, th2["region_d_dot_mps"][i]
         ax.add_patch(Rectangle((-dm, -vm), 2 * dm, 2 * vm, fill=False, ls=":", lw=1, label="region (15)"))
         xl = 1.2 * np.max(np.abs(nom.uncontrolled.d[:, i])) * 100
@@ -129,7 +208,11 @@ def paper_figures(cases, th2: dict, factors) -> dict[str, Figure]:
     fig, ax = _subplots(figsize=(8, 3.5))
     w = np.diag(paper_building().M) * G
     for i in range(res.U.shape[1]):
-        ax.plot(res.t, res.U[:, i] / 1e6, lw=0.8, label=f"u{i + 1} (peak {np.max(np.abs(res.U[:, i])) / w[i]:.2f} m{i + 1}g)")
+        _series(ax, res.t, res.U[:, i] / 1e6, lw=0.8, label=f"u{i + 1} (peak {np.max(np.abs(res.U[:, i])) / w[i]:.2f} m{i + 1}g)")
+    if force_limit is not None:
+        for sign in (1, -1):
+            ax.axhline(sign * force_limit / 1e6, color="k", ls="--", lw=0.9,
+                       label=f"capacity ±{force_limit / 1e6:.3g} MN" if sign > 0 else None)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("U (MN)")
     ax.set_title("control forces, nominal plant", fontsize=9)
