@@ -359,6 +359,92 @@ def _cmd_replay(args) -> int:
 
 
 
+# ---------------------------------------------------------------------------------------------- ida
+def _floats(text: str, what: str) -> list[float]:
+    try:
+        return [float(x) for x in _csv_list(text, what)]
+    except ValueError:
+        raise ValueError(f"--{what} must be a comma list of numbers, got {text!r}") from None
+
+
+def add_ida_parser(subparsers):
+    """Register the ``ida`` sub-command."""
+    from dobc_mj.evaluation.ida import DEFAULT_IDA_CONTROLLERS, DEFAULT_LIMIT_STATES, INTENSITY_MEASURES, HuntFill
+    from dobc_mj.jobs.ida import DEFAULT_OUTPUT as IDA_OUTPUT
+
+    d = HuntFill()
+    p = subparsers.add_parser(
+        "ida",
+        help="incremental dynamic analysis (hunt-and-fill) and lognormal fragility curves per controller",
+        description="Scales every record step by step (hunt-and-fill on the intensity measure, Vamvatsikos & "
+        "Cornell 2002) until the peak drift ratio passes the last limit state or the run fails, for every "
+        "controller; writes a tidy per-episode CSV (resumable: rerun the same command after an interruption), "
+        "IDA curves with 16/50/84 %% fractiles, the median collapse intensity and fragility curves (lognormal, "
+        "maximum likelihood).",
+    )
+    p.add_argument("--controllers", default=",".join(DEFAULT_IDA_CONTROLLERS), metavar="LIST",
+                   help=f"comma list of controllers (default {','.join(DEFAULT_IDA_CONTROLLERS)})")
+    p.add_argument("--records", default=",".join(DEFAULT_RECORDS), metavar="LIST",
+                   help=f"comma list of record names or files (default {','.join(DEFAULT_RECORDS)})")
+    p.add_argument("--im", default="pga", choices=tuple(INTENSITY_MEASURES), help="intensity measure (default pga, in g)")
+    p.add_argument("--start", type=float, default=d.start, help=f"first intensity (default {d.start:g})")
+    p.add_argument("--step", type=float, default=d.step, help=f"first hunt step (default {d.step:g})")
+    p.add_argument("--step-increment", type=float, default=d.step_increment,
+                   help=f"growth of the hunt step per run (default {d.step_increment:g})")
+    p.add_argument("--max-runs", type=int, default=d.max_runs, help=f"episodes per curve at most (default {d.max_runs})")
+    p.add_argument("--tolerance", type=float, default=d.tolerance,
+                   help=f"relative width of the collapse bracket (default {d.tolerance:g})")
+    p.add_argument("--limit-states", default=",".join(f"{x:g}" for x in DEFAULT_LIMIT_STATES), metavar="LIST",
+                   help="peak drift ratios, increasing; the last is collapse (default 0.005,0.01,0.025)")
+    p.add_argument("--duration", type=float, default=None, help="use only the first DURATION s of each record")
+    p.add_argument("--no-disturbance", action="store_true", help="do not apply the exogenous disturbance ω0")
+    p.add_argument("--force-limit", type=float, default=None, help="actuator capacity of every controller, N")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    add_backend_arguments(p)
+    p.add_argument("-o", "--output", default=IDA_OUTPUT, help=f"output folder (default {IDA_OUTPUT})")
+    p.add_argument("--fresh", action="store_true", help="discard the folder's table instead of resuming from it")
+    p.add_argument("--json", metavar="FILE", help="also write the summary JSON to FILE")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_ida)
+    return p
+
+
+def _cmd_ida(args) -> int:
+    from dobc_mj.evaluation.ida import HuntFill
+    from dobc_mj.jobs.ida import TABLE_NAME, run_ida_job
+
+    rule = HuntFill(start=args.start, step=args.step, step_increment=args.step_increment, max_runs=args.max_runs,
+                    tolerance=args.tolerance, limit_states=tuple(_floats(args.limit_states, "limit-states")))
+    ctrls = _csv_list(args.controllers, "controllers")
+    records = _csv_list(args.records, "records")
+    out = Path(args.output)
+    start = time.perf_counter()
+    try:
+        with make_executor(args.backend, args.workers, address=args.address) as executor:
+            payload = run_ida_job(ctrls, records, im=args.im, rule=rule, output=out, executor=executor,
+                                  duration=args.duration, disturbance=not args.no_disturbance,
+                                  force_limit=args.force_limit, fresh=args.fresh, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"\ndobc-mj ida: interrupted; the finished episodes are in {out / TABLE_NAME} — run the same command "
+              "again to resume", file=sys.stderr)
+        return 130
+    s = payload["summary"]
+    print(f"{'controller':<14} {'episodes':>8}  median collapse {args.im}  " + "  ".join(
+        f"θ@{100 * float(ls):g}%" for ls in s["limit_states"]))
+    for c, cs in s["controllers"].items():
+        med = cs["median_collapse_im"]
+        thetas = [cs["limit_states"][f"{ls:g}"]["fragility"].get("theta") for ls in s["limit_states"]]
+        print(f"{c:<14} {cs['episodes']:>8}  {'> traced' if med is None else f'{med:.3g}':>20}  "
+              + "  ".join("—" if t is None else f"{t:.3g}" for t in thetas))
+    print(f"\n{payload['episodes_run']} episodes run, {payload['episodes_resumed']} resumed from the table, "
+          f"{time.perf_counter() - start:.1f} s")
+    for kind, path in payload["files"].items():
+        print(f"wrote {path}  ({kind})")
+    if args.json:
+        Path(args.json).write_text((out / "ida.json").read_text())
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dobc-mj",
@@ -383,7 +469,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     p.set_defaults(func=_cmd_validate)
 
-    for add in (add_paper_parser, add_design_observer_parser, add_compare_parser, add_replay_parser):
+    for add in (add_paper_parser, add_design_observer_parser, add_compare_parser, add_replay_parser,
+                add_ida_parser):
         add(sub)
     return parser
 

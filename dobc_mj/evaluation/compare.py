@@ -35,6 +35,8 @@ __all__ = [
     "ROW_FIELDS",
     "Perturbation",
     "EpisodeTask",
+    "episode_motion",
+    "run_episode",
     "parse_perturbation",
     "controller_names",
     "run_suite",
@@ -204,6 +206,11 @@ def _motion(record: str, scale: float, duration: float | None):
     if duration is not None:
         motion = motion.truncated(duration)
     return motion
+
+
+def episode_motion(record: str, scale: float = 1.0, duration: float | None = None):
+    """The ground motion of an episode: ``record`` scaled by ``scale``, truncated to ``duration`` s (cached)."""
+    return _motion(str(record), float(scale), None if duration is None else float(duration))
 
 
 @functools.lru_cache(maxsize=None)

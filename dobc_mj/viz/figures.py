@@ -16,7 +16,8 @@ from dobc_mj.evaluation.metrics import CRITERIA
 from dobc_mj.model.structure import paper_building
 from dobc_mj.model.units import G
 
-__all__ = ["paper_figures", "compare_figure", "save_figure", "save_figure_task", "save_compare_figure", "envelope"]
+__all__ = ["paper_figures", "compare_figure", "ida_figure", "fragility_figure", "save_figure", "save_figure_task",
+           "save_compare_figure", "envelope"]
 
 
 def _subplots(*args, constrained_layout: bool = False, **kwargs):
@@ -272,3 +273,84 @@ def compare_figure(rows: list[dict]) -> Figure:
 def save_compare_figure(rows: list[dict], path) -> None:
     """:func:`compare_figure` of ``rows`` written to ``path``."""
     save_figure(compare_figure(rows), path)
+
+
+# ---------------------------------------------------------------------------------------------- IDA
+def ida_figure(summary: dict, im_label: str = "PGA (g)", note: str | None = None) -> Figure:
+    """IDA curves (IM against peak drift ratio) per controller: every record, the 16/50/84 % fractiles,
+    the limit states; a cross marks a collapsed (diverged or beyond the last limit state) run.
+
+    ``summary`` is :func:`dobc_mj.evaluation.ida.summarize_ida`'s result.
+    """
+    ctrls = list(summary["controllers"])
+    cols = min(4, len(ctrls))
+    rows = -(-len(ctrls) // cols)
+    fig, axes = _subplots(rows, cols, figsize=(4.2 * cols, 3.8 * rows), squeeze=False, sharey=True,
+                          constrained_layout=True)  # fmt: skip
+    edp = np.asarray(summary["edp_grid"]) * 100
+    limit_states = summary["limit_states"]
+    for ax, c in zip(axes.flat, ctrls):
+        s = summary["controllers"][c]
+        for j, (rec, cur) in enumerate(s["records"].items()):
+            pts = cur["points"]
+            ok = [p for p in pts if not p["failed"] and p["edp"] is not None and p["edp"] < limit_states[-1]]
+            x = [0.0] + [100 * p["edp"] for p in ok]
+            y = [0.0] + [p["im"] for p in ok]
+            ax.plot(x, y, "o-", ms=2.5, lw=0.8, color=f"C{j}", alpha=0.8, label=rec)
+            down = [p for p in pts if p not in ok]
+            if down:
+                ax.plot([100 * limit_states[-1] * 1.02] * len(down), [p["im"] for p in down], "x", color=f"C{j}", ms=5)
+        for q, ls in (("16", ":"), ("50", "-"), ("84", "--")):
+            y = np.array([np.nan if v is None else v for v in s["fractile_curves"][q]], float)
+            ax.plot(edp, y, color="k", ls=ls, lw=1.4 if q == "50" else 1.0, label=f"{q} %")
+        for ls in limit_states:
+            ax.axvline(100 * ls, color="0.5", lw=0.7, ls="-.")
+        med = s["median_collapse_im"]
+        ax.set_title(f"{c}: median collapse {'> traced range' if med is None else f'{med:.3g}'}", fontsize=9)
+        ax.set_xlabel("peak drift ratio (%)")
+        ax.set_xlim(0, 100 * limit_states[-1] * 1.06)
+        ax.grid(alpha=0.3)
+    for ax in axes[:, 0]:
+        ax.set_ylabel(im_label)
+    for ax in list(axes.flat)[len(ctrls):]:
+        ax.set_visible(False)
+    axes.flat[0].legend(fontsize=7, loc="upper left")
+    if note:
+        fig.suptitle(note, fontsize=8)
+    return fig
+
+
+def fragility_figure(summary: dict, im_label: str = "PGA (g)", note: str | None = None) -> Figure:
+    """Fitted lognormal fragility curves, one panel per limit state, a curve per controller; the records'
+    capacities as an empirical step (dots)."""
+    from scipy.stats import norm
+
+    limit_states = summary["limit_states"]
+    ctrls = list(summary["controllers"])
+    fig, axes = _subplots(1, len(limit_states), figsize=(4.2 * len(limit_states), 3.6), squeeze=False,
+                          sharey=True, constrained_layout=True)  # fmt: skip
+    top = max([x for c in ctrls for ls in limit_states
+               for x in summary["controllers"][c]["limit_states"][f"{ls:g}"]["capacities"] if x is not None] or [1.0])
+    grid = np.linspace(1e-3, 1.6 * top, 300)
+    for ax, ls in zip(axes.flat, limit_states):
+        for j, c in enumerate(ctrls):
+            st = summary["controllers"][c]["limit_states"][f"{ls:g}"]
+            fit = st["fragility"]
+            caps = sorted(x for x in st["capacities"] if x is not None)
+            n = len(st["capacities"])
+            if caps:
+                ax.plot(caps, (np.arange(len(caps)) + 1) / n, "o", ms=3.5, color=f"C{j}")
+            if "theta" in fit:
+                ax.plot(grid, norm.cdf(np.log(grid / fit["theta"]) / fit["beta"]), color=f"C{j}", lw=1.2,
+                        label=f"{c}: θ = {fit['theta']:.3g}, β = {fit['beta']:.2f}")
+            else:
+                ax.plot([], [], color=f"C{j}", label=f"{c}: {st['reached']}/{n} reached, no fit")
+        ax.set_title(f"drift ratio > {100 * ls:g} %" + (" (collapse)" if ls == limit_states[-1] else ""), fontsize=9)
+        ax.set_xlabel(im_label)
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6.5, loc="lower right")
+    axes[0, 0].set_ylabel("P(exceedance)")
+    if note:
+        fig.suptitle(note, fontsize=8)
+    return fig
