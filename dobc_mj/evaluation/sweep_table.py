@@ -108,7 +108,9 @@ class SweepTable:
         unknown = set(row) - set(self.columns)
         if unknown:
             raise ValueError(f"row has columns the table does not: {sorted(unknown)}")
-        self._write_line(self._encode([format_value(row.get(k)) for k in self.columns]))
+        # One row is one line: a newline inside a cell (an error message) becomes a space.
+        cells = [format_value(row.get(k)).replace("\r", " ").replace("\n", " ") for k in self.columns]
+        self._write_line(self._encode(cells))
 
     @staticmethod
     def _encode(cells: list[str]) -> bytes:
