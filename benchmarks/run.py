@@ -431,7 +431,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="5 s of the record, fewer repeats (about a minute)")
     ap.add_argument("--repeat", type=int, default=None, help="timed repeats per measurement (default 5, quick 2)")
-    ap.add_argument("--only", default="1,2,3,4,5,6,7", help="comma-separated items to run, e.g. 1,2,3 (default all)")
+    ap.add_argument("--only", default="1,2,3,4,5,6,7,8,9", help="comma-separated items to run, e.g. 1,2,3 (default all)")
     ap.add_argument("--out", type=Path, default=None, help="JSON file (default benchmarks/results/<UTC time>.json)")
     args = ap.parse_args(argv)
     only = {int(x) for x in args.only.split(",") if x.strip()}
@@ -463,10 +463,21 @@ def main(argv=None) -> int:
     if 7 in only:
         print("(7) solve_ivp peer …", flush=True)
         R["peer"] = bench_peer(peer_motion, exo, max(1, repeat // 2), (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10))
+    # (8) the jobs end to end and (9) the sweep backends: benchmarks/sweeps.py
+    from benchmarks import sweeps
+
+    if 8 in only:
+        print("(8) paper (first run, warm) and compare's default suite …", flush=True)
+        R["jobs"] = sweeps.bench_jobs(args.quick)
+    if 9 in only:
+        print("(9) sweep backends …", flush=True)
+        R["sweep"] = sweeps.bench_sweep(args.quick)
     R["total_s"] = time.perf_counter() - t_all
     rows, verdict = summarise(R)
     R["targets"] = verdict
     print_table(rows, verdict)
+    for line in sweeps.report(R.get("jobs"), R.get("sweep")):
+        print(line)
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = args.out or RESULTS / (_dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ") + ".json")
     text = json.dumps(R, indent=1, default=lambda o: o.item() if hasattr(o, "item") else str(o))

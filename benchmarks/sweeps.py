@@ -1,0 +1,162 @@
+"""Benchmarks of the jobs and of the sweep backends (items 8 and 9 of ``python -m benchmarks``).
+
+(8) the whole main job ``dobc-mj paper`` on a first run (an empty numba cache: ``NUMBA_CACHE_DIR`` pointed
+    at a new folder, as after an install) and warm, and ``dobc-mj compare``'s default suite, each as a
+    subprocess; wall time and the CPU time of the processes (user + system of all children), against the
+    targets (paper warm ≤ 10 s, first run ≤ 20 s, compare ≤ 30 s on 2 cores).
+(9) one sweep of DOBC+TSMC episodes on perturbed plants through every backend (serial, the local pool and
+    Ray on 2 workers, warm) and through the batched path (``run_batch``, 1 and 2 threads): episodes per
+    second, and the parallel efficiency (serial time / (workers × parallel time), target ≥ 0.8).
+
+On a shared machine wall times depend on the load (recorded beside every number); CPU times much less.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TARGETS = {"paper_warm_s": 10.0, "paper_cold_s": 20.0, "compare_s": 30.0, "efficiency": 0.8}
+
+
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _run(args: list[str], env: dict | None = None) -> dict:
+    """Run ``python -m dobc_mj.cli ARGS`` from the checkout; wall and CPU time."""
+    cpu0, t0, load0 = _children_cpu(), time.perf_counter(), os.getloadavg()[0]
+    proc = subprocess.run([sys.executable, "-m", "dobc_mj.cli", *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True)  # fmt: skip
+    wall = time.perf_counter() - t0
+    if proc.returncode not in (0, 1):
+        raise RuntimeError(f"dobc-mj {' '.join(args)} failed:\n{proc.stderr[-2000:]}")
+    return {"wall_s": wall, "cpu_s": _children_cpu() - cpu0, "load_before": load0, "load_after": os.getloadavg()[0],
+            "command": "dobc-mj " + " ".join(args)}  # fmt: skip
+
+
+def bench_jobs(quick: bool) -> dict:
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        extra = ["--duration", "5"] if quick else []
+        paper = ["paper", "-o", f"{tmp}/paper", "--recordings", f"{tmp}/rec", *extra]
+        env = dict(os.environ, NUMBA_CACHE_DIR=f"{tmp}/numba-cache")  # an empty cache: the first run
+        out["paper_cold"] = _run(paper, env)
+        out["paper_warm"] = _run(paper, env)
+        out["paper_warm_no_replays"] = _run([*paper, "--no-replays"], env)
+        out["compare_default"] = _run(["compare", "-o", f"{tmp}/compare", "--no-progress", *extra])
+    return out
+
+
+def _sweep_tasks(n: int, duration: float):
+    from dobc_mj.evaluation.compare import EpisodeTask, Perturbation
+
+    return [EpisodeTask("dobc-tsmc", "elcentro", 1.0, Perturbation(f"+{i}", 0.3 * i / max(1, n - 1), "MCK"),
+                        duration=duration) for i in range(n)]  # fmt: skip
+
+
+def bench_sweep(quick: bool, workers: int = 2) -> dict:
+    from dobc_mj.evaluation.compare import episode_motion, run_episode
+    from dobc_mj.evaluation.executors import make_executor, ray_available
+
+    n, duration = (8, 5.0) if quick else (16, 15.0)
+    tasks = _sweep_tasks(n, duration)
+    R = {"episodes": n, "duration_s": duration, "workers": workers, "load_before": os.getloadavg()[0]}
+
+    def timed(ex):
+        ex.map(run_episode, tasks[:workers], progress=False)  # warm: workers started, kernels loaded
+        t0 = time.perf_counter()
+        res = ex.map(run_episode, tasks, progress=False)
+        return time.perf_counter() - t0, res
+
+    with make_executor("serial") as ex:
+        t_serial, ref = timed(ex)
+    R["serial"] = {"s": t_serial, "episodes_per_s": n / t_serial}
+    t0 = time.perf_counter()
+    with make_executor("local", workers) as ex:
+        R["local_startup_s"] = None
+        t_local, res = timed(ex)
+    R["local"] = {"s": t_local, "episodes_per_s": n / t_local, "efficiency": t_serial / (workers * t_local),
+                  "with_startup_s": time.perf_counter() - t0,
+                  "same_results": all(a["metrics"].as_dict() == b["metrics"].as_dict() for a, b in zip(ref, res))}  # fmt: skip
+    if ray_available():
+        t0 = time.perf_counter()
+        with make_executor("ray", workers) as ex:
+            t_ray, res = timed(ex)
+        R["ray"] = {"s": t_ray, "episodes_per_s": n / t_ray, "efficiency": t_serial / (workers * t_ray),
+                    "with_startup_s": time.perf_counter() - t0,
+                    "same_results": all(a["metrics"].as_dict() == b["metrics"].as_dict() for a, b in zip(ref, res))}  # fmt: skip
+    else:
+        R["ray"] = {"skipped": "ray not installed (pip install \".[ray]\")"}
+    # the batched path: the same plants in lockstep, one DOBC+TSMC law over all of them
+    from dobc_mj.control.registry import make_controller
+    from dobc_mj.model.disturbance import paper_exosystem
+    from dobc_mj.model.structure import paper_building
+    from dobc_mj.physics.simulation import ShearFrameSim
+
+    try:
+        from dobc_mj.physics.batch import run_batch
+    except ImportError:
+        from dobc_mj.physics.kernels import run_batch
+    nominal = paper_building()
+    plants = [t.perturbation.plant(nominal) for t in tasks]
+    _, ground = ShearFrameSim(nominal).ground_on_grid(episode_motion("elcentro", 1.0, duration))
+    for threads in (1, workers):
+        run_batch(plants[:2], ground[:500], make_controller("dobc-tsmc", nominal), exosystem=paper_exosystem(),
+                  nthread=threads)  # fmt: skip
+        t0 = time.perf_counter()
+        run_batch(plants, ground, make_controller("dobc-tsmc", nominal), exosystem=paper_exosystem(), nthread=threads)
+        t = time.perf_counter() - t0
+        R[f"batch_{threads}"] = {"s": t, "episodes_per_s": n / t}
+    R["load_after"] = os.getloadavg()[0]
+    return R
+
+
+def report(jobs: dict | None, sweep: dict | None) -> list[str]:
+    lines = []
+    if jobs:
+        for key, target in (("paper_cold", "paper_cold_s"), ("paper_warm", "paper_warm_s"),
+                            ("paper_warm_no_replays", "paper_warm_s"), ("compare_default", "compare_s")):  # fmt: skip
+            j = jobs[key]
+            ok = j["wall_s"] <= TARGETS[target]
+            lines.append(f"(8) {j['command'][:60]:<60} wall {j['wall_s']:7.1f} s  cpu {j['cpu_s']:7.1f} s  "
+                         f"target ≤ {TARGETS[target]:g} s: {'met' if ok else 'MISSED'}  (load {j['load_before']:.1f})")
+    if sweep:
+        for key in ("serial", "local", "ray", "batch_1", f"batch_{sweep['workers']}"):
+            s = sweep.get(key, {})
+            if "skipped" in s:
+                lines.append(f"(9) {key:<8} {s['skipped']}")
+            elif s:
+                eff = f"  efficiency {s['efficiency']:.2f} (target ≥ 0.8: {'met' if s['efficiency'] >= 0.8 else 'MISSED'})" \
+                    if "efficiency" in s else ""
+                lines.append(f"(9) {key:<8} {s['episodes_per_s']:6.2f} episodes/s ({s['s']:.1f} s for "
+                             f"{sweep['episodes']} × {sweep['duration_s']:g} s){eff}")
+        lines.append(f"(9) load average {sweep['load_before']:.1f} → {sweep['load_after']:.1f}")
+    return lines
+
+
+def main(argv=None) -> int:
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.sweeps", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--only", default="8,9")
+    args = ap.parse_args(argv)
+    only = {int(x) for x in args.only.split(",")}
+    jobs = bench_jobs(args.quick) if 8 in only else None
+    sweep = bench_sweep(args.quick) if 9 in only else None
+    print("\n".join(report(jobs, sweep)))
+    print(json.dumps({"jobs": jobs, "sweep": sweep}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
