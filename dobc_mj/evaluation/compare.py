@@ -18,12 +18,10 @@ from __future__ import annotations
 import csv
 import functools
 import math
-import multiprocessing
 import os
 import re
 import signal
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +37,8 @@ __all__ = [
     "ROW_FIELDS",
     "Perturbation",
     "EpisodeTask",
+    "episode_motion",
+    "run_episode",
     "parse_perturbation",
     "controller_names",
     "run_suite",
@@ -141,15 +141,6 @@ def controller_names() -> tuple[str, ...]:
     return names()
 
 
-def _install_controllers(factories: dict) -> None:
-    """Worker initialiser: the user's registrations of the parent process (spawned workers start clean)."""
-    from dobc_mj.control.registry import register_controller
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle (no traceback per worker)
-    for name, factory in factories.items():
-        register_controller(name, factory, replace=True)
-
-
 # ---------------------------------------------------------------------------------------------- episodes
 @dataclass(frozen=True)
 class EpisodeTask:
@@ -220,6 +211,11 @@ def _motion(record: str, scale: float, duration: float | None):
     return motion
 
 
+def episode_motion(record: str, scale: float = 1.0, duration: float | None = None):
+    """The ground motion of an episode: ``record`` scaled by ``scale``, truncated to ``duration`` s (cached)."""
+    return _motion(str(record), float(scale), None if duration is None else float(duration))
+
+
 @functools.lru_cache(maxsize=None)
 def _controller(name: str):
     """One controller per name and process (designs such as H∞ solve an LMI); reset before every run."""
@@ -252,33 +248,12 @@ def run_episode(task: EpisodeTask) -> dict:
         return {"metrics": None, "wall_time": time.perf_counter() - start, "error": f"{type(exc).__name__}: {exc}"}
 
 
-def _execute(tasks: list[EpisodeTask], workers: int, progress: bool) -> dict:
-    from tqdm import tqdm
-
-    results = {}
-    # Longest records first so that the pool is not left waiting on one long episode at the end.
+def _execute(tasks: list[EpisodeTask], executor, progress: bool) -> dict:
+    """``{task: run_episode(task)}`` computed by ``executor`` (:mod:`dobc_mj.evaluation.executors`)."""
+    # Longest records first so that the workers are not left waiting on one long episode at the end.
     order = sorted(tasks, key=lambda k: -_motion(k.record, k.scale, k.duration).duration)
-    with tqdm(total=len(order), desc="compare", unit="episode", disable=not progress, mininterval=0.5) as bar:
-        if workers <= 1:
-            for task in order:
-                results[task] = run_episode(task)
-                bar.update(1)
-            return results
-        # spawn: workers start clean (no inherited threads or MuJoCo state) and import what they need.
-        ctx = multiprocessing.get_context("spawn")
-        from dobc_mj.control.registry import registered_factories
-
-        with ProcessPoolExecutor(max_workers=min(workers, len(order)), mp_context=ctx,
-                                 initializer=_install_controllers, initargs=(registered_factories(),)) as pool:
-            futures = {pool.submit(run_episode, task): task for task in order}
-            try:
-                for fut in as_completed(futures):
-                    results[futures[fut]] = fut.result()
-                    bar.update(1)
-            except KeyboardInterrupt:  # drop the queued episodes; the running ones finish, then the workers exit
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
-    return results
+    results = executor.map(run_episode, order, desc="compare", unit="episode", progress=progress)
+    return dict(zip(order, results))
 
 
 #: Columns of a result row, in table order.
@@ -340,6 +315,8 @@ def run_suite(
     timestep: float = 1e-3,
     control_period: float | None = None,
     force_limit: float | None = None,
+    backend=None,
+    address: str | None = None,
 ) -> list[dict]:
     """Run every (controller × record × scale × perturbation) episode and its uncontrolled reference.
 
@@ -357,7 +334,8 @@ def run_suite(
     duration : float, s, optional
         Truncate every record (quick runs).
     workers : int, optional
-        Worker processes (default ``os.cpu_count()``; 1 runs in this process).
+        Worker processes of the local backend (default ``os.cpu_count()``; 1 runs in this process); CPUs of a
+        local Ray runtime.
     progress : bool
         tqdm bar over episodes.
     disturbance : bool
@@ -368,6 +346,12 @@ def run_suite(
         Physics step and control period (default: the physics step).
     force_limit : float, N, optional
         Actuator saturation for every controller.
+    backend : str or Executor, optional
+        Where the episodes run: a name of :func:`dobc_mj.evaluation.executors.backend_names` (default
+        ``"local"``) or an open :class:`~dobc_mj.evaluation.executors.Executor` (kept open). The rows are
+        the same bit for bit on every backend.
+    address : str, optional
+        Ray cluster address for ``backend="ray"`` / ``"auto"``.
 
     Notes
     -----
@@ -416,7 +400,13 @@ def run_suite(
     plan = [(c, EpisodeTask(c, r, s, p, **common)) for c in controllers for r in records for s in scales for p in perts]
     refs = {t.episode: t.reference() for _, t in plan}
     tasks = list(refs.values()) + [t for c, t in plan if c != "uncontrolled"]
-    results = _execute(tasks, workers, progress)
+    from dobc_mj.evaluation.executors import Executor, make_executor
+
+    if isinstance(backend, Executor):
+        results = _execute(tasks, backend, progress)
+    else:
+        with make_executor(backend, min(workers, len(tasks)), address=address) as executor:
+            results = _execute(tasks, executor, progress)
     rows = []
     for c, t in plan:
         ref = results[refs[t.episode]]
