@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-__all__ = ["Structure", "ModalAnalysis", "paper_building", "shear_building"]
+from dobc_mj.model.hysteresis import check_hysteresis
+
+__all__ = ["Structure", "ModalAnalysis", "paper_building", "shear_building", "paper_hysteretic", "BUILDINGS", "building"]
 
 _SYM_RTOL = 1e-12
 
@@ -85,6 +87,10 @@ class Structure:
     heights : (n,) array_like, optional
         Storey heights h_i (m), used for drift ratios and drawings. Default 3 m each.
     name : str
+    hysteresis : sequence of (Bilinear | BoucWen | None), optional
+        Hysteretic storeys (:mod:`dobc_mj.model.hysteresis`): entry i replaces the storey spring k_i of a shear
+        building (K tridiagonal, only storey 1 attached to the ground) by that law, with k_i as its initial
+        stiffness; None entries stay linear. One model applies to every storey. Default: linear frame.
     """
 
     M: np.ndarray
@@ -93,6 +99,7 @@ class Structure:
     B_omega: np.ndarray | None = None
     heights: np.ndarray | None = None
     name: str = "structure"
+    hysteresis: tuple | None = None
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -120,6 +127,51 @@ class Structure:
             a.setflags(write=False)
         for key, value in (("M", M), ("C", C), ("K", K), ("B_omega", Bw), ("heights", h)):
             object.__setattr__(self, key, value)
+        hyst = check_hysteresis(self.hysteresis, n)
+        object.__setattr__(self, "hysteresis", hyst)
+        if hyst is not None:
+            self.storey_stiffness()  # raises unless K is a shear building
+
+    @property
+    def is_hysteretic(self) -> bool:
+        """True when at least one storey has a hysteresis law."""
+        return self.hysteresis is not None
+
+    def storey_stiffness(self) -> np.ndarray:
+        """(n,) N/m — k_i of a shear building: storey i between floors i−1 and i (floor 0 is the ground).
+
+        Raises ``ValueError`` when K is not such a chain (a spring to the ground above storey 1, or between
+        non-adjacent floors).
+        """
+        to_ground, links = self.spring_network("K")
+        n = self.n
+        bad = [(i, j) for (i, j) in links if j != i + 1]
+        if bad:
+            i, j = bad[0]
+            raise ValueError(f"hysteretic storeys need a shear building: K links floors {i + 1} and {j + 1}")
+        if np.any(to_ground[1:] != 0):
+            i = int(np.argmax(to_ground[1:] != 0)) + 1
+            raise ValueError(f"hysteretic storeys need a shear building: K has a spring from floor {i + 1} to the ground")
+        k = np.array([to_ground[0]] + [links.get((i, i + 1), 0.0) for i in range(n - 1)])
+        if self.hysteresis is not None:
+            for i, hm in enumerate(self.hysteresis):
+                if hm is not None and not k[i] > 0:
+                    raise ValueError(f"hysteresis of storey {i + 1}: the storey has no stiffness in K (k = {k[i]:g} N/m)")
+        return k
+
+    def yield_drift(self) -> np.ndarray:
+        """(n,) m — δ_y,i = F_y,i / k_i of the hysteretic storeys (inf for linear storeys)."""
+        out = np.full(self.n, np.inf)
+        if self.hysteresis is not None:
+            k = self.storey_stiffness()
+            for i, hm in enumerate(self.hysteresis):
+                if hm is not None:
+                    out[i] = hm.yield_force / k[i]
+        return out
+
+    def with_hysteresis(self, hysteresis, name: str | None = None) -> "Structure":
+        """The same frame with the storey laws ``hysteresis`` (see the class docstring)."""
+        return Structure(self.M, self.C, self.K, self.B_omega, self.heights, name or self.name, hysteresis)
 
     @property
     def n(self) -> int:
@@ -169,6 +221,9 @@ class Structure:
         s = 1.0 + factor
         m_s = s if "M" in which else 1.0
         kc_s = s if "K" in which else 1.0
+        hyst = None
+        if self.hysteresis is not None:  # the yield drift is a property of the storey: strength follows K
+            hyst = tuple(None if hm is None else hm.scaled(kc_s) for hm in self.hysteresis)
         return Structure(
             self.M * m_s,
             self.C * kc_s,
@@ -176,6 +231,7 @@ class Structure:
             self.B_omega * m_s,
             self.heights,
             f"{self.name} ({which} {factor:+.0%})",
+            hyst,
         )
 
     def spring_network(self, matrix: str = "K") -> tuple[np.ndarray, dict[tuple[int, int], float]]:
@@ -262,3 +318,48 @@ def paper_building() -> Structure:
         ground_dampers=[0.0, 0.0, 0.0, c],
         name="paper four-storey frame",
     )
+
+
+#: Yield drift ratio of the paper's building when it is given hysteretic storeys (the paper's frame is linear;
+#: this is the testbed's documented choice): δ_y = 0.5 % of the 3 m storey height = 15 mm, i.e. storey
+#: strengths F_y,i = k_i δ_y = 10.5, 10.5, 5.25, 5.25 MN (base shear coefficient 0.17).
+PAPER_YIELD_DRIFT_RATIO = 0.005
+#: Post-yield stiffness ratio of the paper's hysteretic variants.
+PAPER_HARDENING_RATIO = 0.1
+
+
+def paper_hysteretic(kind: str = "bilinear", *, yield_drift_ratio: float = PAPER_YIELD_DRIFT_RATIO,
+                     hardening_ratio: float = PAPER_HARDENING_RATIO, n: float = 2.0) -> Structure:
+    """The paper's frame with every storey hysteretic (``kind`` ``"bilinear"`` or ``"bouc-wen"``).
+
+    Storey i yields at the drift ratio ``yield_drift_ratio`` (F_y,i = k_i h_i · ratio) with post-yield
+    stiffness ratio ``hardening_ratio``; Bouc–Wen uses A = 1, β = γ = 1/2 and sharpness ``n``.
+    """
+    from dobc_mj.model.hysteresis import Bilinear, BoucWen
+
+    base = paper_building()
+    k = base.storey_stiffness()
+    fy = k * base.heights * yield_drift_ratio
+    if kind == "bilinear":
+        models = [Bilinear(float(f), hardening_ratio) for f in fy]
+    elif kind == "bouc-wen":
+        models = [BoucWen(float(f), hardening_ratio, n=n) for f in fy]
+    else:
+        raise ValueError(f"hysteresis kind must be 'bilinear' or 'bouc-wen', got {kind!r}")
+    return base.with_hysteresis(models, f"paper four-storey frame, {kind} storeys")
+
+
+#: Named buildings for the CLI (``--building``).
+BUILDINGS = {
+    "paper": paper_building,
+    "paper-bilinear": lambda: paper_hysteretic("bilinear"),
+    "paper-bouc-wen": lambda: paper_hysteretic("bouc-wen"),
+}
+
+
+def building(name: str) -> Structure:
+    """A building of :data:`BUILDINGS` by name."""
+    try:
+        return BUILDINGS[name]()
+    except KeyError:
+        raise ValueError(f"unknown building {name!r}; choose one of {', '.join(BUILDINGS)}") from None

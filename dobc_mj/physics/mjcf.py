@@ -87,6 +87,8 @@ def building_xml(
         raise ValueError(f"M must be diagonal (lumped storey masses) for the MJCF building; M[{i},{j}] = {M[i, j]:g}")
     kg, k_links = structure.spring_network("K")
     cg, c_links = structure.spring_network("C")
+    if structure.hysteresis is not None:
+        kg, k_links = _hysteresis_linear_springs(structure, kg, k_links)
     if force_limit is not None:
         limits = np.broadcast_to(np.asarray(force_limit, float), (n,))
         if np.any(~np.isfinite(limits)) or np.any(limits <= 0):
@@ -185,6 +187,7 @@ def building_xml(
             f'      <joint joint="x_{i + 1}" coef="-1"/>',
             "    </fixed>",
         ]
+    lines += _hysteresis_tendons(structure)
     lines += ["  </tendon>", "", "  <actuator>"]
     lines.append(
         f'    <general name="ground_drive" joint="ground_joint" dyntype="integrator" gainprm="{_num(armature + ground_mass)}"/>'
@@ -194,6 +197,7 @@ def building_xml(
         if force_limit is not None:
             fr = f' forcerange="{_num(-limits[i])} {_num(limits[i])}"'
         lines.append(f'    <motor name="u_{i + 1}" class="storey_motor" joint="x_{i + 1}"{fr}/>')
+    lines += _hysteresis_actuators(structure)
     lines += ["  </actuator>", "", "  <sensor>"]
     lines.append('    <jointpos name="ground_disp" joint="ground_joint"/>')
     lines.append('    <jointvel name="ground_vel" joint="ground_joint"/>')
@@ -206,10 +210,92 @@ def building_xml(
         lines.append(f'    <accelerometer name="acc_{i + 1}" site="site_{i + 1}"/>')
     for i in range(n):
         lines.append(f'    <tendonpos name="drift_{i + 1}" tendon="drift_{i + 1}"/>')
+    lines += _hysteresis_sensors(structure)
     lines += ["  </sensor>", "", "  <keyframe>"]
     lines.append(f'    <key name="rest" qpos="{" ".join(["0"] * (n + 1))}"/>')
     lines += ["  </keyframe>", "</mujoco>", ""]
     return "\n".join(lines)
+
+
+# ------------------------------------------------------------------ hysteretic storeys
+# Storey i's law acts on the drift δ_i (tendon drift_i). Its hardening part α k_i stays the storey spring
+# (joint x_1 for storey 1, tendon drift_i above); the rest is written here:
+#   Bilinear — a parallel fixed tendon yield_i (same coefficients as drift_i) with stiffness (1 − α) k_i and
+#     springyield δ_y = F_y / k_i: MuJoCo's own ideal elasto-plastic spring, whose reference length is part of
+#     mjData.plastic (mjSTATE_PLASTIC) and is updated by an exact return map after every step.
+#   Bouc–Wen — an actuator hyst_i on drift_i whose activation is z (dyntype="user", integrated by MuJoCo's
+#     integrator with qpos/qvel; ż from mjcb_act_dyn, dobc_mj.physics.hysteresis) and whose force is
+#     −(1 − α) F_y z (gaintype fixed). dynprm = [A, β, γ, n, δ_y, 0 …, BOUCWEN_TAG].
+
+#: dynprm[9] of a Bouc–Wen actuator: the compiled callback only integrates actuators carrying this tag.
+BOUCWEN_TAG = 15.0051
+
+
+def _hysteresis_linear_springs(structure: Structure, kg, k_links):
+    """Storey springs with each hysteretic storey's k_i replaced by its linear (hardening) part α k_i."""
+    kg = np.array(kg, float)
+    k_links = dict(k_links)
+    k = structure.storey_stiffness()
+    for i, hm in enumerate(structure.hysteresis):
+        if hm is None:
+            continue
+        lin = hm.hardening_ratio * k[i]
+        if i == 0:
+            kg[0] = lin
+        elif lin != 0:
+            k_links[(i - 1, i)] = lin
+        else:
+            k_links.pop((i - 1, i), None)
+    return kg, k_links
+
+
+def _hysteresis_tendons(structure: Structure) -> list[str]:
+    """Fixed tendons ``yield_i`` carrying the elastic–perfectly-plastic part of bilinear storeys."""
+    if structure.hysteresis is None:
+        return []
+    k = structure.storey_stiffness()
+    lines = []
+    for i, hm in enumerate(structure.hysteresis):
+        if hm is None or hm.kind != "bilinear":
+            continue
+        kp = (1 - hm.hardening_ratio) * k[i]
+        lines.append(
+            f'    <fixed name="yield_{i + 1}" stiffness="{_num(kp)}" springlength="0" springyield="{_num(hm.yield_force / k[i])}">'
+        )
+        lines.append(f'      <joint joint="x_{i + 1}" coef="1"/>')
+        if i > 0:
+            lines.append(f'      <joint joint="x_{i}" coef="-1"/>')
+        lines.append("    </fixed>")
+    return lines
+
+
+def _hysteresis_actuators(structure: Structure) -> list[str]:
+    """Actuators ``hyst_i`` whose activation is the Bouc–Wen state z of storey i."""
+    if structure.hysteresis is None:
+        return []
+    k = structure.storey_stiffness()
+    lines = []
+    for i, hm in enumerate(structure.hysteresis):
+        if hm is None or hm.kind != "bouc-wen":
+            continue
+        dyn = [hm.A, hm.beta, hm.gamma, hm.n, hm.yield_force / k[i], 0, 0, 0, 0, BOUCWEN_TAG]
+        gain = -(1 - hm.post_yield_ratio) * hm.yield_force
+        lines.append(
+            f'    <general name="hyst_{i + 1}" tendon="drift_{i + 1}" dyntype="user" '
+            f'dynprm="{" ".join(_num(v) for v in dyn)}" gainprm="{_num(gain)}" ctrllimited="false"/>'
+        )
+    return lines
+
+
+def _hysteresis_sensors(structure: Structure) -> list[str]:
+    """``hyst_force_i``: the Bouc–Wen part of storey i's force (N), as the actuator applies it."""
+    if structure.hysteresis is None:
+        return []
+    return [
+        f'    <actuatorfrc name="hyst_force_{i + 1}" actuator="hyst_{i + 1}"/>'
+        for i, hm in enumerate(structure.hysteresis)
+        if hm is not None and hm.kind == "bouc-wen"
+    ]
 
 
 def scene_xml(model_file: str = PAPER_MODEL_FILE, n: int = 4, total_height: float = 12.0) -> str:

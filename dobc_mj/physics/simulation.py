@@ -166,6 +166,10 @@ class ShearFrameSim:
         self.n = n = structure.n
         self.xml = building_xml(structure, timestep=timestep, integrator=integrator, force_limit=force_limit)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
+        if structure.hysteresis is not None:  # Bouc–Wen storeys: MuJoCo integrates z through mjcb_act_dyn
+            from dobc_mj.physics.hysteresis import install_for
+
+            install_for(structure)
         self.data = mujoco.MjData(self.model)
         self.h = float(timestep)
         self.divergence_limit = float(np.sum(structure.heights)) if divergence_limit is None else float(divergence_limit)
@@ -408,6 +412,8 @@ class ShearFrameSim:
         t = np.arange(N) * self.control_period
         out = {k: v[:N] for k, v in out.items()}
         base_shear = out["d"] @ self._kg + out["d_dot"] @ self._cg
+        if self.structure.hysteresis is not None:  # nonlinear springs: from the storeys' equilibrium, Σ(U + ω0 − m ẍa)
+            base_shear = (out["U"] + out["omega0"] - out["acc_abs"] * np.diag(self.structure.M)).sum(axis=1)
         return SimResult(t=t, base_shear=base_shear, diagnostics={k: np.asarray(v[:N]) for k, v in diagnostics.items()},
                          divergence=divergence, controller=name, masses=np.diag(self.structure.M).copy(),
                          heights=np.asarray(self.structure.heights).copy(), **out)
