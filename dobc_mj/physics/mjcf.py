@@ -220,15 +220,20 @@ def building_xml(
 # ------------------------------------------------------------------ hysteretic storeys
 # Storey i's law acts on the drift δ_i (tendon drift_i). Its hardening part α k_i stays the storey spring
 # (joint x_1 for storey 1, tendon drift_i above); the rest is written here:
-#   Bilinear — a parallel fixed tendon yield_i (same coefficients as drift_i) with stiffness (1 − α) k_i and
-#     springyield δ_y = F_y / k_i: MuJoCo's own ideal elasto-plastic spring, whose reference length is part of
-#     mjData.plastic (mjSTATE_PLASTIC) and is updated by an exact return map after every step.
+#   Bilinear — the elastic–perfectly-plastic part: a fixed tendon yield_i (same coefficients as drift_i) with
+#     springyield δ_y = F_y / k_i and no stiffness of its own carries the plastic drift δ_p in mjData.plastic
+#     (mjSTATE_PLASTIC; MuJoCo's exact return map after every step), and the actuator hyst_i on it applies
+#     −(1 − α) k_i clip(δ − δ_p, ±δ_y) through mjcb_act_bias, evaluated at every integrator stage (MuJoCo's own
+#     plastic spring would apply the unclipped k (δ − δ_p) inside a step: first-order accurate only).
+#     biasprm = [(1 − α) k_i, δ_y, 0 …, BILINEAR_TAG].
 #   Bouc–Wen — an actuator hyst_i on drift_i whose activation is z (dyntype="user", integrated by MuJoCo's
 #     integrator with qpos/qvel; ż from mjcb_act_dyn, dobc_mj.physics.hysteresis) and whose force is
 #     −(1 − α) F_y z (gaintype fixed). dynprm = [A, β, γ, n, δ_y, 0 …, BOUCWEN_TAG].
 
 #: dynprm[9] of a Bouc–Wen actuator: the compiled callback only integrates actuators carrying this tag.
 BOUCWEN_TAG = 15.0051
+#: biasprm[9] of a bilinear storey's actuator.
+BILINEAR_TAG = 15.0052
 
 
 def _hysteresis_linear_springs(structure: Structure, kg, k_links):
@@ -250,7 +255,7 @@ def _hysteresis_linear_springs(structure: Structure, kg, k_links):
 
 
 def _hysteresis_tendons(structure: Structure) -> list[str]:
-    """Fixed tendons ``yield_i`` carrying the elastic–perfectly-plastic part of bilinear storeys."""
+    """Fixed tendons ``yield_i`` carrying the plastic drift of bilinear storeys (no stiffness of their own)."""
     if structure.hysteresis is None:
         return []
     k = structure.storey_stiffness()
@@ -258,10 +263,7 @@ def _hysteresis_tendons(structure: Structure) -> list[str]:
     for i, hm in enumerate(structure.hysteresis):
         if hm is None or hm.kind != "bilinear":
             continue
-        kp = (1 - hm.hardening_ratio) * k[i]
-        lines.append(
-            f'    <fixed name="yield_{i + 1}" stiffness="{_num(kp)}" springlength="0" springyield="{_num(hm.yield_force / k[i])}">'
-        )
+        lines.append(f'    <fixed name="yield_{i + 1}" springlength="0" springyield="{_num(hm.yield_force / k[i])}">')
         lines.append(f'      <joint joint="x_{i + 1}" coef="1"/>')
         if i > 0:
             lines.append(f'      <joint joint="x_{i}" coef="-1"/>')
@@ -270,31 +272,39 @@ def _hysteresis_tendons(structure: Structure) -> list[str]:
 
 
 def _hysteresis_actuators(structure: Structure) -> list[str]:
-    """Actuators ``hyst_i`` whose activation is the Bouc–Wen state z of storey i."""
+    """Actuators ``hyst_i``: Bouc–Wen (activation z) or bilinear (clipped plastic spring) storey forces."""
     if structure.hysteresis is None:
         return []
     k = structure.storey_stiffness()
     lines = []
     for i, hm in enumerate(structure.hysteresis):
-        if hm is None or hm.kind != "bouc-wen":
+        if hm is None:
             continue
-        dyn = [hm.A, hm.beta, hm.gamma, hm.n, hm.yield_force / k[i], 0, 0, 0, 0, BOUCWEN_TAG]
-        gain = -(1 - hm.post_yield_ratio) * hm.yield_force
-        lines.append(
-            f'    <general name="hyst_{i + 1}" tendon="drift_{i + 1}" dyntype="user" '
-            f'dynprm="{" ".join(_num(v) for v in dyn)}" gainprm="{_num(gain)}" ctrllimited="false"/>'
-        )
+        dy = hm.yield_force / k[i]
+        if hm.kind == "bouc-wen":
+            dyn = [hm.A, hm.beta, hm.gamma, hm.n, dy, 0, 0, 0, 0, BOUCWEN_TAG]
+            gain = -(1 - hm.post_yield_ratio) * hm.yield_force
+            lines.append(
+                f'    <general name="hyst_{i + 1}" tendon="drift_{i + 1}" dyntype="user" '
+                f'dynprm="{" ".join(_num(v) for v in dyn)}" gainprm="{_num(gain)}" ctrllimited="false"/>'
+            )
+        else:
+            bias = [(1 - hm.hardening_ratio) * k[i], dy, 0, 0, 0, 0, 0, 0, 0, BILINEAR_TAG]
+            lines.append(
+                f'    <general name="hyst_{i + 1}" tendon="yield_{i + 1}" gainprm="0" biastype="user" '
+                f'biasprm="{" ".join(_num(v) for v in bias)}" ctrllimited="false"/>'
+            )
     return lines
 
 
 def _hysteresis_sensors(structure: Structure) -> list[str]:
-    """``hyst_force_i``: the Bouc–Wen part of storey i's force (N), as the actuator applies it."""
+    """``hyst_force_i``: the hysteretic part of storey i's force as its actuator applies it (N, along δ_i)."""
     if structure.hysteresis is None:
         return []
     return [
         f'    <actuatorfrc name="hyst_force_{i + 1}" actuator="hyst_{i + 1}"/>'
         for i, hm in enumerate(structure.hysteresis)
-        if hm is not None and hm.kind == "bouc-wen"
+        if hm is not None
     ]
 
 
