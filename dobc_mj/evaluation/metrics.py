@@ -44,6 +44,13 @@ __all__ = [
     "benchmark_criteria",
     "reduction_percent",
     "response_reductions",
+    "HYSTERETIC_CRITERIA",
+    "storey_forces",
+    "storey_energy",
+    "HystereticResponse",
+    "hysteretic_response",
+    "HystereticCriteria",
+    "hysteretic_criteria",
 ]
 
 #: Names of the criteria computed by :func:`benchmark_criteria`, in table order.
@@ -377,3 +384,129 @@ def response_reductions(run, reference) -> dict:
     if c.n != u.n:
         raise ValueError(f"run has {c.n} storeys but the reference {u.n}")
     return {k: reduction_percent(getattr(c, k), getattr(u, k)) for k in _REDUCED}
+
+
+# ------------------------------------------------------------------ hysteretic buildings: J7–J10
+#: Names of the criteria computed by :func:`hysteretic_criteria` (nonlinear benchmark, Ohtori et al. 2004).
+HYSTERETIC_CRITERIA = ("J7", "J8", "J9", "J10")
+
+
+def storey_forces(run, structure) -> np.ndarray:
+    """(N, n) N — storey spring forces V_i(t) (linear + hysteretic, without dampers), from equilibrium.
+
+    Every sample of a run holds U, ω0, ḋ and the absolute accelerations at the same instant, so the restoring
+    forces the springs applied follow from the equations of motion without knowing the hysteresis law:
+    R = U + ω0 − C ḋ − M ẍ_a (assembled per floor), and for a shear building V_i = Σ_{j≥i} R_j (storey i carries
+    everything above it). For a linear storey this is k_i δ_i to round-off.
+
+    Parameters
+    ----------
+    run : SimResult or similar
+        ``d_dot``, ``acc_abs``, ``U``, ``omega0`` (N, n).
+    structure : Structure
+        The simulated plant (its M, C).
+    """
+    U = np.asarray(run.U, float)
+    w0 = np.asarray(getattr(run, "omega0", np.zeros_like(U)), float)
+    R = U + w0 - np.asarray(run.d_dot, float) @ structure.C.T - np.asarray(run.acc_abs, float) @ structure.M.T
+    return np.cumsum(R[:, ::-1], axis=1)[:, ::-1]
+
+
+def storey_energy(drift: np.ndarray, force: np.ndarray) -> np.ndarray:
+    """(n,) J — work of each storey's spring force over the run, ∫ V_i dδ_i (trapezoidal on the samples).
+
+    For a hysteretic storey at rest at the end of a record this is the energy it dissipated; the elastic energy
+    still stored at the end (small after the strong motion) is included.
+    """
+    x = np.asarray(drift, float)
+    V = np.asarray(force, float)
+    if x.shape[0] < 2:
+        return np.zeros(x.shape[1:])
+    return np.sum(0.5 * (V[1:] + V[:-1]) * np.diff(x, axis=0), axis=0)
+
+
+@dataclass(frozen=True, eq=False)
+class HystereticResponse:
+    """Ductility and energy of one run of a hysteretic building, per storey.
+
+    Attributes
+    ----------
+    yield_drift : (n,) m — δ_y,i (inf for linear storeys)
+    peak_ductility : (n,) — μ_i = max_t |δ_i| / δ_y,i (the ductility demand; > 1: the storey yielded)
+    rms_ductility : (n,) — ‖δ_i‖ / δ_y,i
+    energy : (n,) J — ∫ V_i dδ_i (:func:`storey_energy`)
+    yielded : (n,) bool — μ_i > 1
+    diverged : bool
+    """
+
+    yield_drift: np.ndarray
+    peak_ductility: np.ndarray
+    rms_ductility: np.ndarray
+    energy: np.ndarray
+    yielded: np.ndarray
+    diverged: bool = False
+
+    @property
+    def plastic_storeys(self) -> int:
+        """Number of storeys that yielded (the benchmark's "plastic connections")."""
+        return int(np.sum(self.yielded))
+
+    def as_dict(self) -> dict:
+        out = {f.name: (getattr(self, f.name).tolist() if isinstance(getattr(self, f.name), np.ndarray)
+                        else getattr(self, f.name)) for f in fields(self)}  # fmt: skip
+        out["plastic_storeys"] = self.plastic_storeys
+        return out
+
+
+def hysteretic_response(run, structure) -> HystereticResponse:
+    """:class:`HystereticResponse` of ``run`` on the plant ``structure`` (which must have hysteretic storeys)."""
+    if structure.hysteresis is None:
+        raise ValueError(f"{structure.name} has no hysteretic storeys: ductility and energy are undefined")
+    t = np.asarray(run.t, float)
+    drift = np.asarray(run.drift, float)
+    dy = structure.yield_drift()
+    mu = _peak(drift) / dy
+    mu_rms = rms(drift, t) / dy
+    E = storey_energy(drift, storey_forces(run, structure))
+    return HystereticResponse(_frozen(dy), _frozen(mu), _frozen(mu_rms), _frozen(E),
+                              np.array(np.nan_to_num(mu, nan=0.0) > 1.0), getattr(run, "divergence", None) is not None)
+
+
+@dataclass(frozen=True)
+class HystereticCriteria:
+    """J7–J10 of the nonlinear ASCE benchmark (Ohtori et al. 2004), storeys in place of the member ends.
+
+    J7 = max_i μ_i / max_i μ_i^unc (peak ductility demand), J8 = max_i E_i / max_i E_i^unc (dissipated energy),
+    J9 = N_p / N_p^unc (storeys that yielded; NaN when the uncontrolled frame stays elastic), J10 = max_i ‖δ_i‖/δ_y,i
+    over the same, uncontrolled (normed ductility). ``inf`` when the controlled run diverged.
+    """
+
+    J7: float
+    J8: float
+    J9: float
+    J10: float
+    diverged: bool = False
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: getattr(self, k) for k in HYSTERETIC_CRITERIA}
+
+
+def hysteretic_criteria(run, reference, structure) -> HystereticCriteria:
+    """J7–J10 of ``run`` normalised by ``reference`` (the uncontrolled run of the same episode) on ``structure``."""
+    c = run if isinstance(run, HystereticResponse) else hysteretic_response(run, structure)
+    u = reference if isinstance(reference, HystereticResponse) else hysteretic_response(reference, structure)
+    if u.diverged:
+        raise ValueError("the uncontrolled reference diverged: the criteria are undefined")
+    if c.diverged:
+        inf = float("inf")
+        return HystereticCriteria(inf, inf, inf, inf, diverged=True)
+    e_u = float(np.max(u.energy))
+    if not e_u > 0:
+        raise ValueError(f"the uncontrolled reference has storey energy {e_u!r}: cannot normalise by it")
+    np_u = u.plastic_storeys
+    return HystereticCriteria(
+        J7=float(np.max(c.peak_ductility) / np.max(u.peak_ductility)),
+        J8=float(np.max(c.energy)) / e_u,
+        J9=(c.plastic_storeys / np_u) if np_u else float("nan"),
+        J10=float(np.max(c.rms_ductility) / np.max(u.rms_ductility)),
+    )

@@ -93,8 +93,9 @@ class BoucWen:
     post_yield_ratio : float
         α ∈ [0, 1): the share of the initial stiffness that stays linear.
     A, beta, gamma : float
-        Shape parameters (A > 0, β + γ > 0, β ≥ |γ| for a stable, passive loop). Default A = 1, β = γ = 1/2:
-        |z| ≤ 1, softening loops.
+        Shape parameters (A > 0, β + γ > 0 so that z stays bounded on loading; β ≥ |γ| for a dissipative loop).
+        Default A = 1, β = γ = 1/2: |z| ≤ 1, softening loops. β = 0 gives a smooth nonlinear-elastic law (no
+        |δ̇| term: used to show the integrator's full order).
     n : float
         Sharpness n ≥ 1 (large n: close to bilinear).
     """
@@ -126,8 +127,6 @@ class BoucWen:
             raise ValueError(f"{where}: n must be >= 1, got {n:g}")
         if not b + g > 0:
             raise ValueError(f"{where}: beta + gamma must be > 0 (bounded z), got {b + g:g}")
-        if not b >= abs(g):
-            raise ValueError(f"{where}: beta must be >= |gamma| (a passive, dissipative loop), got beta={b:g}, gamma={g:g}")
 
     @property
     def hardening_ratio(self) -> float:

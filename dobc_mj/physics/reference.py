@@ -303,6 +303,8 @@ def simulate_hysteretic_reference(
         out[j] = y
         j += 1
     for seg in range(tr.size - 1):
+        if j >= te.size:
+            break
         t0, t1 = tr[seg], tr[seg + 1]
         slope = (ar[seg + 1] - ar[seg]) / (t1 - t0)
         t = t0
