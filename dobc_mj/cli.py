@@ -68,7 +68,49 @@ def _cmd_records(args) -> int:
     return 0
 
 
+def _cmd_validate_study(args) -> int:
+    from dobc_mj.physics.validate import STUDY_FRAMES, STUDY_INTEGRATORS, format_study_markdown, integrator_study
+    from dobc_mj.viz.figures import save_figure, validation_study_figure
+
+    frames = _csv_choices(args.frames, STUDY_FRAMES, "--frames") if args.frames else STUDY_FRAMES
+    integrators = _csv_choices(args.integrators, STUDY_INTEGRATORS, "--integrators") if args.integrators else STUDY_INTEGRATORS
+    steps = None
+    if args.steps:
+        try:
+            steps = tuple(float(x) * 1e-3 for x in args.steps.split(","))
+        except ValueError:
+            raise ValueError(f"--steps must be comma-separated step sizes in ms, got {args.steps!r}") from None
+        if any(not h > 0 for h in steps):
+            raise ValueError(f"--steps must be positive, got {args.steps!r}")
+    motion = load_record(args.record)
+    duration = None if args.duration == 0 else (args.duration or 10.0)
+    kwargs = {"timesteps": steps} if steps else {}
+    opensees = {"auto": None, "yes": True, "no": False}[args.opensees]
+    study = integrator_study(motion, duration=duration, frames=frames, integrators=integrators, opensees=opensees,
+                             progress=lambda msg: print("  " + msg, file=sys.stderr), **kwargs)  # fmt: skip
+    table = format_study_markdown(study)
+    print(table)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "validation_study.md").write_text(table + "\n")
+    save_figure(validation_study_figure(study), out / "validation_study.png")
+    _write_json(str(out / "validation_study.json"), study)
+    print(f"wrote {out / 'validation_study.md'} and {out / 'validation_study.png'}")
+    _write_json(args.json, study)
+    return 0
+
+
+def _csv_choices(text: str, allowed, option: str) -> tuple:
+    items = tuple(x.strip() for x in text.split(",") if x.strip())
+    bad = [x for x in items if x not in allowed]
+    if bad or not items:
+        raise ValueError(f"{option}: unknown {', '.join(bad) or 'empty list'}; choose from {', '.join(allowed)}")
+    return items
+
+
 def _cmd_validate(args) -> int:
+    if args.study:
+        return _cmd_validate_study(args)
     motion = load_record(args.record)
     if args.duration:
         motion = motion.truncated(args.duration)
@@ -365,6 +407,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timestep", type=float, default=1e-3, help="physics step in s (default 0.001)")
     p.add_argument("--duration", type=float, default=None, help="use only the first DURATION s of the record")
     p.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
+    # engine-validation study (dobc_mj.physics.validate.integrator_study)
+    p.add_argument("--study", action="store_true",
+                   help="integrators x time steps on the linear and hysteretic frames: error vs the exact / "
+                   "independent ODE solution, convergence order, cost per step, the step needed for 1e-4 and "
+                   "1e-6; plus OpenSees when installed. Writes a Markdown table, a figure and JSON to --output")
+    p.add_argument("--frames", default=None, help="study: comma-separated frames (linear,bilinear,bouc-wen)")
+    p.add_argument("--integrators", default=None, help="study: comma-separated MuJoCo integrators (default all four)")
+    p.add_argument("--steps", default=None, help="study: comma-separated physics steps in ms (default 0.1,0.2,0.5,1,2,5,10)")
+    p.add_argument("--opensees", choices=("auto", "yes", "no"), default="auto",
+                   help="study: include OpenSees (Newmark average acceleration); auto = when installed")
+    p.add_argument("-o", "--output", default="dobc-mj-output/validate", help="study: output folder")
     p.set_defaults(func=_cmd_validate)
 
     for add in (add_paper_parser, add_design_observer_parser, add_compare_parser, add_replay_parser):

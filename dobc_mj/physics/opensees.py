@@ -140,6 +140,11 @@ def run_opensees(structure: Structure, ground_acc, dt: float, *, tol: float = 1e
         ops.algorithm("Newton")
         ops.integrator("Newmark", 0.5, 0.25)
         ops.analysis("Transient")
+        # OpenSees starts Newmark from ü(0) = 0; the frame at rest under a ground acceleration a_0 ≠ 0 has the
+        # relative acceleration ü(0) = −a_0 (M ü = −M 1 a_0; no spring or damper force yet). Without this the
+        # start-up error is first order in the step.
+        for i in range(n):
+            ops.setNodeAccel(i + 1, 1, float(-a[0] * structure.B_omega[i, 0] / masses[i]), "-commit")
         N = a.size
         d = np.zeros((N, n))
         V = np.zeros((N, n))

@@ -16,7 +16,8 @@ from dobc_mj.evaluation.metrics import CRITERIA
 from dobc_mj.model.structure import paper_building
 from dobc_mj.model.units import G
 
-__all__ = ["paper_figures", "compare_figure", "save_figure", "save_compare_figure"]
+__all__ = ["paper_figures", "compare_figure", "save_figure", "save_compare_figure", "validation_study_figure",
+           "hysteresis_loops_figure"]
 
 
 def _subplots(*args, constrained_layout: bool = False, **kwargs):
@@ -189,3 +190,68 @@ def compare_figure(rows: list[dict]) -> Figure:
 def save_compare_figure(rows: list[dict], path) -> None:
     """:func:`compare_figure` of ``rows`` written to ``path``."""
     save_figure(compare_figure(rows), path)
+
+
+# ------------------------------------------------------------------ engine-validation study, hysteresis loops
+def validation_study_figure(study: dict) -> Figure:
+    """Error vs cost of :func:`dobc_mj.physics.validate.integrator_study`: a panel per frame, a line per engine.
+
+    x: wall time per simulated second (cost per step / h); y: relative RMS drift error of the worst storey.
+    Each marker is one time step (labelled in ms on the RK4 line).
+    """
+    frames = list(study["frames"].items())
+    fig, axes = _subplots(1, len(frames), figsize=(5.2 * len(frames), 4.2), squeeze=False, constrained_layout=True)
+    for ax, (fname, fr) in zip(axes[0], frames):
+        for j, (eng, row) in enumerate(fr["engines"].items()):
+            h = np.asarray(row["timestep_s"])
+            e = np.asarray(row["error"], float)
+            cost = np.asarray(row["cost_per_step_s"], float) / h
+            ok = np.isfinite(e) & np.isfinite(cost) & (e > 0)
+            ax.loglog(cost[ok], e[ok], marker="o", ms=4, lw=1.2, color=f"C{j}", label=eng,
+                      ls="--" if eng.startswith("OpenSees") else "-")
+            if eng.endswith("RK4"):
+                for hh, x, y in zip(h[ok], cost[ok], e[ok]):
+                    ax.annotate(f"{hh * 1e3:g}", (x, y), textcoords="offset points", xytext=(3, 3), fontsize=7)
+        for t in study["targets"]:
+            ax.axhline(t, color="0.5", lw=0.8, ls=":")
+        ax.set_title(f"{fname} frame — reference: {fr['reference'].split(' (')[0]}", fontsize=9)
+        ax.set_xlabel("wall time per simulated second (s)")
+        ax.set_ylabel("relative RMS drift error (worst storey)")
+        ax.grid(alpha=0.3, which="both")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(f"{study['record']}, {study['duration_s']:g} s: error vs cost (labels: RK4 step in ms)", fontsize=10)
+    return fig
+
+
+def hysteresis_loops_figure(runs: dict, structure, *, title: str = "") -> Figure:
+    """Storey force vs inter-storey drift, a panel per storey, a loop per run.
+
+    Parameters
+    ----------
+    runs : dict of label → SimResult (or any object with ``t``, ``drift``, ``d_dot``, ``acc_abs``, ``U``,
+        ``omega0``): the storey forces come from equilibrium (:func:`dobc_mj.evaluation.metrics.storey_forces`).
+    structure : Structure
+        The simulated plant (hysteretic storeys mark their yield drift).
+    """
+    from dobc_mj.evaluation.metrics import storey_forces
+
+    n = structure.n
+    fig, axes = _subplots(1, n, figsize=(3.3 * n, 3.3), squeeze=False, constrained_layout=True)
+    dy = structure.yield_drift()
+    for j, (label, run) in enumerate(runs.items()):
+        V = storey_forces(run, structure)
+        for i in range(n):
+            axes[0][i].plot(np.asarray(run.drift)[:, i] * 1e3, V[:, i] / 1e6, lw=0.7, color=f"C{j}", label=label)
+    for i in range(n):
+        ax = axes[0][i]
+        if np.isfinite(dy[i]):
+            for sgn in (-1, 1):
+                ax.axvline(sgn * dy[i] * 1e3, color="0.5", lw=0.6, ls=":")
+        ax.set_title(f"storey {i + 1}", fontsize=9)
+        ax.set_xlabel("drift δ (mm)")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("storey force V (MN)")
+    axes[0][0].legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
