@@ -162,6 +162,41 @@ def bench_episode(motion, exo, repeat: int) -> dict:
     return out
 
 
+# ------------------------------------------------------------------------------------------ (8)
+def bench_hysteretic(motion, exo, repeat: int) -> dict:
+    """(8) Closed loop (LQR, DOBC+TSMC) on the hysteretic frames: cost per step over the linear frame's.
+
+    Target: ≤ 1.5 × (the hysteretic state is integrated by MuJoCo through compiled callbacks). The controllers
+    keep the linear nominal model; the runs stop early when the plant runs away (the cost per step is still
+    comparable), and the peak ductility demand is reported.
+    """
+    from dobc_mj.model.structure import paper_hysteretic
+    from dobc_mj.physics import hysteresis
+
+    out = {"callbacks": None}
+    for name in ("lqr", "dobc-tsmc"):
+        ctrl = make_controller(name, paper_building())
+        row = {}
+        for frame in ("linear", "bilinear", "bouc-wen"):
+            s = paper_building() if frame == "linear" else paper_hysteretic(frame)
+            sim = ShearFrameSim(s)
+            res = {}
+
+            def run(sim=sim):
+                res["r"] = sim.run_record(motion, controller=ctrl, exosystem=exo)
+
+            b = best_of(run, repeat)
+            r = res["r"]
+            row[frame] = b | {"us_per_step": b["best"] / max(1, len(r.t) - 1) * 1e6, "steps": len(r.t) - 1,
+                              "diverged": r.diverged,
+                              "peak_ductility": float(np.max(np.abs(r.drift).max(0) / s.yield_drift()))}  # fmt: skip
+        for frame in ("bilinear", "bouc-wen"):
+            row[frame]["over_linear"] = row[frame]["us_per_step"] / row["linear"]["us_per_step"]
+        out[name] = row
+    out["callbacks"] = hysteresis.callback_kind()
+    return out
+
+
 # ------------------------------------------------------------------------------------------ (4)
 def _env_rate(env, nsteps: int, action) -> dict:
     env.reset(seed=0)
@@ -431,7 +466,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="5 s of the record, fewer repeats (about a minute)")
     ap.add_argument("--repeat", type=int, default=None, help="timed repeats per measurement (default 5, quick 2)")
-    ap.add_argument("--only", default="1,2,3,4,5,6,7", help="comma-separated items to run, e.g. 1,2,3 (default all)")
+    ap.add_argument("--only", default="1,2,3,4,5,6,7,8", help="comma-separated items to run, e.g. 1,2,3 (default all)")
     ap.add_argument("--out", type=Path, default=None, help="JSON file (default benchmarks/results/<UTC time>.json)")
     args = ap.parse_args(argv)
     only = {int(x) for x in args.only.split(",") if x.strip()}
@@ -463,6 +498,14 @@ def main(argv=None) -> int:
     if 7 in only:
         print("(7) solve_ivp peer …", flush=True)
         R["peer"] = bench_peer(peer_motion, exo, max(1, repeat // 2), (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10))
+    if 8 in only:
+        print("(8) hysteretic frames, closed loop …", flush=True)
+        R["hysteretic"] = bench_hysteretic(motion, exo, max(1, repeat // 2))
+        for name in ("lqr", "dobc-tsmc"):
+            for frame in ("bilinear", "bouc-wen"):
+                h = R["hysteretic"][name][frame]
+                print(f"    {name:<10}{frame:<10}{h['us_per_step']:8.1f} µs/step  {h['over_linear']:.2f} × linear "
+                      f"(target ≤ 1.5)  peak ductility {h['peak_ductility']:.1f}{'  diverged' if h['diverged'] else ''}")
     R["total_s"] = time.perf_counter() - t_all
     rows, verdict = summarise(R)
     R["targets"] = verdict

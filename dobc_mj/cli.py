@@ -40,7 +40,7 @@ from dobc_mj.evaluation.compare import (
 from dobc_mj.jobs.paper import PaperConfig, run_paper
 from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
 from dobc_mj.model.ground_motion import list_records, load_record
-from dobc_mj.model.structure import paper_building
+from dobc_mj.model.structure import BUILDINGS, paper_building
 from dobc_mj.physics.simulation import ShearFrameSim
 from dobc_mj.physics.validate import format_validation, validate
 from dobc_mj.viz.figures import save_compare_figure
@@ -260,7 +260,7 @@ def _cmd_compare(args) -> int:
     rows = run_suite(ctrls, _csv_list(args.records, "records"), scales, perts, duration=args.duration,
                      workers=args.workers, progress=not args.no_progress, disturbance=not args.no_disturbance,
                      timestep=args.timestep, control_period=args.control_period,
-                     force_limit=args.force_limit)  # fmt: skip
+                     force_limit=args.force_limit, building=args.building)  # fmt: skip
     elapsed = time.perf_counter() - start
     paths = write_outputs(rows, args.output, figure=save_compare_figure)
     print(format_table(rows))
@@ -307,6 +307,9 @@ def add_compare_parser(subparsers):
     p.add_argument("--timestep", type=float, default=1e-3, help="physics step, s (default 0.001)")
     p.add_argument("--control-period", type=float, default=None, help="control period, s (default: the physics step)")
     p.add_argument("--force-limit", type=float, default=None, help="actuator saturation, N (default none)")
+    p.add_argument("--building", default="paper", choices=tuple(BUILDINGS),
+                   help="the plant: the paper's linear frame (default) or a hysteretic variant (adds J7-J10, "
+                   "the ductility demand and the damage class)")
     p.add_argument("-o", "--output", default=DEFAULT_OUTPUT, help=f"output folder (default {DEFAULT_OUTPUT})")
     p.add_argument("--json", metavar="FILE", help="also write rows, summary and divergence counts as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -28,7 +28,14 @@ from pathlib import Path
 
 import numpy as np
 
-from dobc_mj.evaluation.metrics import CRITERIA, ResponseMetrics, benchmark_criteria, response_metrics
+from dobc_mj.evaluation.metrics import (
+    CRITERIA,
+    HYSTERETIC_CRITERIA,
+    ResponseMetrics,
+    benchmark_criteria,
+    hysteretic_criteria,
+    response_metrics,
+)
 
 __all__ = [
     "DEFAULT_RECORDS",
@@ -173,6 +180,9 @@ class EpisodeTask:
         Control period (None: the physics step).
     force_limit : float or None, N
         Actuator saturation.
+    building : str
+        Name in :data:`dobc_mj.model.structure.BUILDINGS` (``"paper"``, ``"paper-bilinear"``, …): the nominal
+        plant; a hysteretic building adds J7–J10, the ductility demand and the damage class to the row.
     """
 
     controller: str | None
@@ -185,23 +195,24 @@ class EpisodeTask:
     timestep: float = 1e-3
     control_period: float | None = None
     force_limit: float | None = None
+    building: str = "paper"
 
     @property
     def episode(self) -> tuple:
         """The key shared by a controlled run and its uncontrolled reference."""
-        return (self.record, self.scale, self.perturbation.label)
+        return (self.record, self.scale, self.perturbation.label, self.building)
 
     def reference(self) -> "EpisodeTask":
         """The uncontrolled run of the same episode."""
         return EpisodeTask(None, self.record, self.scale, self.perturbation, self.duration, self.disturbance,
-                           self.xi0, self.timestep, self.control_period, self.force_limit)
+                           self.xi0, self.timestep, self.control_period, self.force_limit, self.building)
 
 
 @functools.lru_cache(maxsize=None)
-def _nominal():
-    from dobc_mj.model.structure import paper_building
+def _nominal(building: str = "paper"):
+    from dobc_mj.model.structure import building as named_building
 
-    return paper_building()
+    return named_building(building)
 
 
 @functools.lru_cache(maxsize=16)
@@ -237,13 +248,18 @@ def run_episode(task: EpisodeTask) -> dict:
 
     start = time.perf_counter()
     try:
-        plant = task.perturbation.plant(_nominal())
+        plant = task.perturbation.plant(_nominal(task.building))
         motion = _motion(task.record, task.scale, task.duration)
         exo = paper_exosystem(None if task.xi0 is None else np.array(task.xi0)) if task.disturbance else None
         ctrl = None if task.controller is None else _controller(task.controller)
         sim = ShearFrameSim(plant, timestep=task.timestep, force_limit=task.force_limit)
         res = sim.run_record(motion, controller=ctrl, control_period=task.control_period, exosystem=exo)
-        return {"metrics": response_metrics(res), "wall_time": res.wall_time, "error": None}
+        out = {"metrics": response_metrics(res), "wall_time": res.wall_time, "error": None}
+        if plant.hysteresis is not None:  # ductility, energy (J7–J10) from the storeys' equilibrium forces
+            from dobc_mj.evaluation.metrics import hysteretic_response
+
+            out["hysteretic"] = hysteretic_response(res, plant)
+        return out
     except (ValueError, ArithmeticError, RuntimeError) as exc:  # numerical failure: report, do not stop the suite
         return {"metrics": None, "wall_time": time.perf_counter() - start, "error": f"{type(exc).__name__}: {exc}"}
 
@@ -279,7 +295,20 @@ ROW_FIELDS = (
     *CRITERIA,
     "status", "diverged", "diverged_at_s", "diverged_storey", "reason",
     "peak_drift_ratio", "peak_acc_abs", "peak_inertial_base_shear", "peak_force", "peak_power", "wall_time_s",
+    "building", *HYSTERETIC_CRITERIA, "peak_ductility", "damage",
 )  # fmt: skip
+
+#: Damage classes by the peak storey ductility demand μ = max |δ_i| / δ_y,i of a hysteretic building (the
+#: testbed's choice, after the HAZUS ductility-based damage states): upper bounds of μ, in order.
+DAMAGE_CLASSES = (("elastic", 1.0), ("slight", 2.0), ("moderate", 4.0), ("extensive", 8.0), ("complete", float("inf")))
+
+
+def damage_class(mu: float) -> str:
+    """The :data:`DAMAGE_CLASSES` name of a peak ductility demand ``mu``."""
+    for name, upper in DAMAGE_CLASSES:
+        if mu <= upper:
+            return name
+    return DAMAGE_CLASSES[-1][0]
 
 
 def _row(name: str, task: EpisodeTask, out: dict, ref: dict) -> dict:
@@ -315,7 +344,19 @@ def _row(name: str, task: EpisodeTask, out: dict, ref: dict) -> dict:
         else:
             status = "ok"
             J = {k: float(v) for k, v in benchmark_criteria(m, ref["metrics"]).as_dict().items()}
-    return row | J | {"status": status} | div | peaks | {"wall_time_s": float(out["wall_time"])}
+    hy = {"building": task.building} | dict.fromkeys((*HYSTERETIC_CRITERIA, "peak_ductility", "damage"))
+    h_run, h_ref = out.get("hysteretic"), ref.get("hysteretic")
+    if h_run is not None:
+        mu = float(np.max(h_run.peak_ductility))
+        hy.update(peak_ductility=mu, damage="complete" if status == "diverged" else damage_class(mu))
+        if status == "diverged":
+            hy.update(dict.fromkeys(HYSTERETIC_CRITERIA, inf))
+        elif status == "ok" and h_ref is not None:
+            try:
+                hy.update(hysteretic_criteria(h_run, h_ref, None).as_dict())
+            except ValueError as exc:
+                hy.update(dict.fromkeys(HYSTERETIC_CRITERIA, nan), damage=f"{hy['damage']} ({exc})")
+    return row | J | {"status": status} | div | peaks | {"wall_time_s": float(out["wall_time"])} | hy
 
 
 def run_suite(
@@ -332,6 +373,7 @@ def run_suite(
     timestep: float = 1e-3,
     control_period: float | None = None,
     force_limit: float | None = None,
+    building: str = "paper",
 ) -> list[dict]:
     """Run every (controller × record × scale × perturbation) episode and its uncontrolled reference.
 
@@ -360,6 +402,9 @@ def run_suite(
         Physics step and control period (default: the physics step).
     force_limit : float, N, optional
         Actuator saturation for every controller.
+    building : str
+        The nominal plant by name (:data:`dobc_mj.model.structure.BUILDINGS`); controllers are designed on its
+        linear (initial-stiffness) model.
 
     Notes
     -----
@@ -404,7 +449,8 @@ def run_suite(
     common = dict(duration=None if duration is None else float(duration), disturbance=bool(disturbance),
                   xi0=None if xi0 is None else tuple(float(x) for x in np.ravel(xi0)), timestep=float(timestep),
                   control_period=None if control_period is None else float(control_period),
-                  force_limit=None if force_limit is None else float(force_limit))  # fmt: skip
+                  force_limit=None if force_limit is None else float(force_limit), building=str(building))  # fmt: skip
+    _nominal(str(building))  # fail early on an unknown building
     plan = [(c, EpisodeTask(c, r, s, p, **common)) for c in controllers for r in records for s in scales for p in perts]
     refs = {t.episode: t.reference() for _, t in plan}
     tasks = list(refs.values()) + [t for c, t in plan if c != "uncontrolled"]
