@@ -249,3 +249,32 @@ def test_hysteretic_criteria(runs):
     # energy of a closed elastic cycle is zero
     x = np.sin(np.linspace(0, 2 * np.pi, 1001))[:, None]
     assert abs(storey_energy(x, 3.0 * x)[0]) < 1e-12
+
+
+@pytest.mark.parametrize("controller", ["lqr", "dobc-tsmc"])
+def test_closed_loop_through_the_env_equals_the_simulation(controller):
+    """The env steps the hysteretic frame with MuJoCo's state only: its trajectory is the simulation's."""
+    from dobc_mj.control.registry import make_controller
+    from dobc_mj.envs.shear_frame_v0 import ShearFrameEnv
+
+    s = paper_hysteretic("bilinear")
+    ctrl = make_controller(controller, paper_building())  # the controller keeps the linear nominal model
+    env = ShearFrameEnv(structure=s, record="elcentro", scale=2.0, duration=3.0, force_limit=1e9)
+    obs, _ = env.reset(seed=0)
+    F = env.force_limit
+    ctrl.reset(env.control_period)
+    d_env = []
+    for k in range(600):
+        n = s.n
+        U = ctrl(k * env.control_period, obs[:n].copy(), obs[n : 2 * n].copy())
+        obs, _, term, trunc, info = env.step(np.asarray(U) / F)
+        d_env.append(info["d"])
+        if term or trunc:
+            break
+    sim = ShearFrameSim(s, force_limit=1e9)
+    res = sim.run_record(load_record("elcentro").scaled(2.0), duration=3.0, controller=ctrl,
+                         control_period=env.control_period)
+    m = min(len(d_env), len(res.d) - 1)  # DOBC+TSMC runs away on the yielding frame: the shorter run decides
+    assert m > 300
+    np.testing.assert_allclose(np.array(d_env[:m]), res.d[1 : m + 1], rtol=1e-9, atol=1e-12)
+    assert np.any(env.sim.data.plastic != 0)  # a storey yielded
