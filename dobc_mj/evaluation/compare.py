@@ -23,6 +23,7 @@ import csv
 import dataclasses
 import functools
 import math
+from math import inf, nan
 import os
 import re
 import time
@@ -34,8 +35,15 @@ import numpy as np
 from dobc_mj.atomic import atomic_folder, check_output_folder
 from dobc_mj.evaluation.failures import (DEFAULT_CRITERIA, FailureCriteria, RunAssessment, classify_run,
                                          settling_failure, tail_stats)
-from dobc_mj.evaluation.metrics import CRITERIA, ResponseMetrics, benchmark_criteria, response_metrics
 from dobc_mj.model.units import G
+from dobc_mj.evaluation.metrics import (
+    CRITERIA,
+    HYSTERETIC_CRITERIA,
+    ResponseMetrics,
+    benchmark_criteria,
+    hysteretic_criteria,
+    response_metrics,
+)
 
 __all__ = [
     "DEFAULT_RECORDS",
@@ -186,6 +194,9 @@ class EpisodeTask:
         Free-vibration seconds appended to the record (zero ground acceleration) before scoring.
     criteria : FailureCriteria
         Thresholds of the failure classes.
+    building : str
+        Name in :data:`dobc_mj.model.structure.BUILDINGS` (``"paper"``, ``"paper-bilinear"``, …): the nominal
+        plant; a hysteretic building adds J7–J10, the ductility demand and the damage class to the row.
     """
 
     controller: str | None
@@ -200,11 +211,12 @@ class EpisodeTask:
     force_limit: float | None = None
     tail: float = 0.0
     criteria: FailureCriteria = DEFAULT_CRITERIA
+    building: str = "paper"
 
     @property
     def episode(self) -> tuple:
         """The key shared by a controlled run and its uncontrolled reference."""
-        return (self.record, self.scale, self.perturbation.label)
+        return (self.record, self.scale, self.perturbation.label, self.building)
 
     def reference(self) -> "EpisodeTask":
         """The uncontrolled run of the same episode."""
@@ -212,10 +224,10 @@ class EpisodeTask:
 
 
 @functools.lru_cache(maxsize=None)
-def _nominal():
-    from dobc_mj.model.structure import paper_building
+def _nominal(building: str = "paper"):
+    from dobc_mj.model.structure import building as named_building
 
-    return paper_building()
+    return named_building(building)
 
 
 @functools.lru_cache(maxsize=16)
@@ -257,7 +269,7 @@ def run_episode(task: EpisodeTask) -> dict:
 
     start = time.perf_counter()
     try:
-        plant = task.perturbation.plant(_nominal())
+        plant = task.perturbation.plant(_nominal(task.building))
         motion = _motion(task.record, task.scale, task.duration)
         record_end = motion.duration
         if task.tail > 0:
@@ -269,8 +281,13 @@ def run_episode(task: EpisodeTask) -> dict:
         # The settling test needs the uncontrolled tail too: it is completed in _row, from the tail statistics.
         assessment = classify_run(res, capacity=task.force_limit, criteria=task.criteria)
         tail = tail_stats(res, record_end, task.criteria.settle_window) if task.tail > 0 and not res.diverged else None
-        return {"metrics": response_metrics(res), "assessment": assessment, "tail": tail, "wall_time": res.wall_time,
-                "error": None}  # fmt: skip
+        out = {"metrics": response_metrics(res), "assessment": assessment, "tail": tail, "wall_time": res.wall_time,
+               "error": None}  # fmt: skip
+        if plant.hysteresis is not None:  # ductility, energy (J7–J10) from the storeys' equilibrium forces
+            from dobc_mj.evaluation.metrics import hysteretic_response
+
+            out["hysteretic"] = hysteretic_response(res, plant)
+        return out
     except (ValueError, ArithmeticError, RuntimeError) as exc:  # numerical failure: report, do not stop the suite
         return {"metrics": None, "assessment": None, "tail": None, "wall_time": time.perf_counter() - start,
                 "error": f"{type(exc).__name__}: {exc}"}  # fmt: skip
@@ -290,7 +307,20 @@ ROW_FIELDS = (
     *CRITERIA,
     "status", "failure_at_s", "failures", "reference_status", "diverged", "diverged_at_s", "diverged_storey", "reason",
     "peak_drift_ratio", "peak_acc_abs", "peak_inertial_base_shear", "peak_force", "peak_power", "wall_time_s",
+    "building", *HYSTERETIC_CRITERIA, "peak_ductility", "damage",
 )  # fmt: skip
+
+#: Damage classes by the peak storey ductility demand μ = max |δ_i| / δ_y,i of a hysteretic building (the
+#: testbed's choice, after the HAZUS ductility-based damage states): upper bounds of μ, in order.
+DAMAGE_CLASSES = (("elastic", 1.0), ("slight", 2.0), ("moderate", 4.0), ("extensive", 8.0), ("complete", float("inf")))
+
+
+def damage_class(mu: float) -> str:
+    """The :data:`DAMAGE_CLASSES` name of a peak ductility demand ``mu``."""
+    for name, upper in DAMAGE_CLASSES:
+        if mu <= upper:
+            return name
+    return DAMAGE_CLASSES[-1][0]
 
 
 def _row(name: str, task: EpisodeTask, out: dict, ref: dict) -> dict:
@@ -335,9 +365,22 @@ def _row(name: str, task: EpisodeTask, out: dict, ref: dict) -> dict:
             status = "ok"
             if ref_a is not None and not ref_a.ok:
                 div["reason"] = f"uncontrolled reference: {ref_a}"
-            W = float(np.sum(np.diag(_nominal().M))) * G  # the nominal building's weight, as the benchmarks
+            W = float(np.sum(np.diag(_nominal(task.building).M))) * G  # the nominal building's weight, as the benchmarks
             J = {k: float(v) for k, v in benchmark_criteria(m, ref["metrics"], weight=W).as_dict().items()}
-    return row | J | {"status": status} | fail | div | peaks | {"wall_time_s": float(out["wall_time"])}
+    hy = {"building": task.building} | dict.fromkeys((*HYSTERETIC_CRITERIA, "peak_ductility", "damage"))
+    h_run, h_ref = out.get("hysteretic"), ref.get("hysteretic")
+    if h_run is not None:
+        mu = float(np.max(h_run.peak_ductility))
+        failed = status in FAILED_STATUSES
+        hy.update(peak_ductility=mu, damage="complete" if failed else damage_class(mu))
+        if failed:
+            hy.update(dict.fromkeys(HYSTERETIC_CRITERIA, inf))
+        elif status == "ok" and h_ref is not None:
+            try:
+                hy.update(hysteretic_criteria(h_run, h_ref, None).as_dict())
+            except ValueError as exc:
+                hy.update(dict.fromkeys(HYSTERETIC_CRITERIA, nan), damage=f"{hy['damage']} ({exc})")
+    return row | J | {"status": status} | fail | div | peaks | {"wall_time_s": float(out["wall_time"])} | hy
 
 
 def run_suite(
@@ -358,6 +401,7 @@ def run_suite(
     address: str | None = None,
     tail: float = DEFAULT_TAIL,
     criteria: FailureCriteria = DEFAULT_CRITERIA,
+    building: str = "paper",
 ) -> list[dict]:
     """Run every (controller × record × scale × perturbation) episode and its uncontrolled reference.
 
@@ -398,6 +442,9 @@ def run_suite(
         check). The criteria's RMS windows include it, as the benchmarks' evaluation windows do.
     criteria : FailureCriteria
         Failure thresholds (drift-ratio validity limit, request share, settling test).
+    building : str
+        The nominal plant by name (:data:`dobc_mj.model.structure.BUILDINGS`); controllers are designed on its
+        linear (initial-stiffness) model.
 
     Notes
     -----
@@ -447,7 +494,8 @@ def run_suite(
                   xi0=None if xi0 is None else tuple(float(x) for x in np.ravel(xi0)), timestep=float(timestep),
                   control_period=None if control_period is None else float(control_period),
                   force_limit=None if force_limit is None else float(force_limit), tail=float(tail),
-                  criteria=criteria)  # fmt: skip
+                  criteria=criteria, building=str(building))  # fmt: skip
+    _nominal(str(building))  # fail early on an unknown building
     plan = [(c, EpisodeTask(c, r, s, p, **common)) for c in controllers for r in records for s in scales for p in perts]
     refs = {t.episode: t.reference() for _, t in plan}
     tasks = list(refs.values()) + [t for c, t in plan if c != "uncontrolled"]

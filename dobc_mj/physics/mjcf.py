@@ -105,6 +105,8 @@ def building_xml(
         raise ValueError(f"M must be diagonal (lumped storey masses) for the MJCF building; M[{i},{j}] = {M[i, j]:g}")
     kg, k_links = structure.spring_network("K")
     cg, c_links = structure.spring_network("C")
+    if structure.hysteresis is not None:
+        kg, k_links = _hysteresis_linear_springs(structure, kg, k_links)
     if force_limit is not None:
         try:
             limits = np.asarray(force_limit, float)
@@ -219,6 +221,7 @@ def building_xml(
             f'      <joint joint="x_{i + 1}" coef="-1"/>',
             "    </fixed>",
         ]
+    lines += _hysteresis_tendons(structure)
     lines += ["  </tendon>", "", "  <actuator>"]
     lines.append(
         f'    <general name="ground_drive" joint="ground_joint" dyntype="integrator" gainprm="{_num(armature + ground_mass)}"/>'
@@ -231,6 +234,7 @@ def building_xml(
             lines.append(f'    <motor name="u_{i + 1}" class="storey_motor" joint="x_{i + 1}"{fr}/>')
     else:
         lines += _device_actuator_lines(n, devices, timestep, integrator)
+    lines += _hysteresis_actuators(structure)
     lines += ["  </actuator>", "", "  <sensor>"]
     lines.append('    <jointpos name="ground_disp" joint="ground_joint"/>')
     lines.append('    <jointvel name="ground_vel" joint="ground_joint"/>')
@@ -247,6 +251,7 @@ def building_xml(
         lines += ['    <jointpos name="amd_disp" joint="amd_joint"/>', '    <jointvel name="amd_vel" joint="amd_joint"/>']
     if sensors is not None:
         lines += _measurement_sensor_lines(n, sensors, timestep)
+    lines += _hysteresis_sensors(structure)
     lines += ["  </sensor>", "", "  <keyframe>"]
     nq = n + 1 + (devices is not None and devices.placement == "amd")
     lines.append(f'    <key name="rest" qpos="{" ".join(["0"] * nq)}"/>')
@@ -320,6 +325,97 @@ def _measurement_sensor_lines(n: int, sensors, timestep: float) -> list[str]:
     lines += [f'    <jointpos name="meas_d_{i + 1}" joint="x_{i + 1}"{attrs}/>' for i in range(n)]
     lines += [f'    <jointvel name="meas_v_{i + 1}" joint="x_{i + 1}"{attrs}/>' for i in range(n)]
     return lines
+
+
+# ------------------------------------------------------------------ hysteretic storeys
+# Storey i's law acts on the drift δ_i (tendon drift_i). Its hardening part α k_i stays the storey spring
+# (joint x_1 for storey 1, tendon drift_i above); the rest is written here:
+#   Bilinear — the elastic–perfectly-plastic part: a fixed tendon yield_i (same coefficients as drift_i) with
+#     springyield δ_y = F_y / k_i and no stiffness of its own carries the plastic drift δ_p in mjData.plastic
+#     (mjSTATE_PLASTIC; MuJoCo's exact return map after every step), and the actuator hyst_i on it applies
+#     −(1 − α) k_i clip(δ − δ_p, ±δ_y) through mjcb_act_bias, evaluated at every integrator stage (MuJoCo's own
+#     plastic spring would apply the unclipped k (δ − δ_p) inside a step: first-order accurate only).
+#     biasprm = [(1 − α) k_i, δ_y, 0 …, BILINEAR_TAG].
+#   Bouc–Wen — an actuator hyst_i on drift_i whose activation is z (dyntype="user", integrated by MuJoCo's
+#     integrator with qpos/qvel; ż from mjcb_act_dyn, dobc_mj.physics.hysteresis) and whose force is
+#     −(1 − α) F_y z (gaintype fixed). dynprm = [A, β, γ, n, δ_y, 0 …, BOUCWEN_TAG].
+
+#: dynprm[9] of a Bouc–Wen actuator: the compiled callback only integrates actuators carrying this tag.
+BOUCWEN_TAG = 15.0051
+#: biasprm[9] of a bilinear storey's actuator.
+BILINEAR_TAG = 15.0052
+
+
+def _hysteresis_linear_springs(structure: Structure, kg, k_links):
+    """Storey springs with each hysteretic storey's k_i replaced by its linear (hardening) part α k_i."""
+    kg = np.array(kg, float)
+    k_links = dict(k_links)
+    k = structure.storey_stiffness()
+    for i, hm in enumerate(structure.hysteresis):
+        if hm is None:
+            continue
+        lin = hm.hardening_ratio * k[i]
+        if i == 0:
+            kg[0] = lin
+        elif lin != 0:
+            k_links[(i - 1, i)] = lin
+        else:
+            k_links.pop((i - 1, i), None)
+    return kg, k_links
+
+
+def _hysteresis_tendons(structure: Structure) -> list[str]:
+    """Fixed tendons ``yield_i`` carrying the plastic drift of bilinear storeys (no stiffness of their own)."""
+    if structure.hysteresis is None:
+        return []
+    k = structure.storey_stiffness()
+    lines = []
+    for i, hm in enumerate(structure.hysteresis):
+        if hm is None or hm.kind != "bilinear":
+            continue
+        lines.append(f'    <fixed name="yield_{i + 1}" springlength="0" springyield="{_num(hm.yield_force / k[i])}">')
+        lines.append(f'      <joint joint="x_{i + 1}" coef="1"/>')
+        if i > 0:
+            lines.append(f'      <joint joint="x_{i}" coef="-1"/>')
+        lines.append("    </fixed>")
+    return lines
+
+
+def _hysteresis_actuators(structure: Structure) -> list[str]:
+    """Actuators ``hyst_i``: Bouc–Wen (activation z) or bilinear (clipped plastic spring) storey forces."""
+    if structure.hysteresis is None:
+        return []
+    k = structure.storey_stiffness()
+    lines = []
+    for i, hm in enumerate(structure.hysteresis):
+        if hm is None:
+            continue
+        dy = hm.yield_force / k[i]
+        if hm.kind == "bouc-wen":
+            dyn = [hm.A, hm.beta, hm.gamma, hm.n, dy, 0, 0, 0, 0, BOUCWEN_TAG]
+            gain = -(1 - hm.post_yield_ratio) * hm.yield_force
+            lines.append(
+                f'    <general name="hyst_{i + 1}" tendon="drift_{i + 1}" dyntype="user" '
+                f'dynprm="{" ".join(_num(v) for v in dyn)}" gainprm="{_num(gain)}" ctrllimited="false"/>'
+            )
+        else:
+            bias = [(1 - hm.hardening_ratio) * k[i], dy, 0, 0, 0, 0, 0, 0, 0, BILINEAR_TAG]
+            lines.append(
+                f'    <general name="hyst_{i + 1}" tendon="yield_{i + 1}" gainprm="0" biastype="user" '
+                f'biasprm="{" ".join(_num(v) for v in bias)}" ctrllimited="false"/>'
+            )
+    return lines
+
+
+def _hysteresis_sensors(structure: Structure) -> list[str]:
+    """``hyst_force_i``: the hysteretic part of storey i's force as its actuator applies it (N, along δ_i)."""
+    if structure.hysteresis is None:
+        return []
+    return [
+        f'    <actuatorfrc name="hyst_force_{i + 1}" actuator="hyst_{i + 1}"/>'
+        for i, hm in enumerate(structure.hysteresis)
+        if hm is not None
+    ]
 
 
 def scene_xml(model_file: str = PAPER_MODEL_FILE, n: int = 4, total_height: float = 12.0) -> str:
