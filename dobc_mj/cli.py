@@ -446,7 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("records", help="list the shipped ground motions; --measures: their intensity measures",
                        description="List the shipped records (dt, duration, PGA, source), or with --measures the "
                        "intensity measures of records (shipped names, files of any supported format, generator "
-                       "specs): PGA, PGV, PGD, Arias intensity, D5-95 and the 5 %% pseudo-acceleration spectrum.")
+                       "specs): PGA, PGV, PGD, Arias intensity, D5-95 and the 5 % pseudo-acceleration spectrum.")
     p.add_argument("--measures", nargs="?", const="all", default=None, metavar="NAME|PATH,...",
                    help="intensity measures of these records (default: every shipped record)")
     p.add_argument("--json", metavar="FILE", help="also write the list as JSON")
