@@ -310,3 +310,23 @@ def test_env_draws_a_new_stochastic_motion_every_reset_from_its_seed():
     first = names(5)
     assert len(set(first)) == 3 and all(n.startswith("kt-pga0.2g-duration2-seed") for n in first)
     assert names(5) == first and names(6) != first
+
+
+def test_a_registered_format_is_detected_and_read(tmp_path):
+    from dobc_mj.model import ground_motion
+    from dobc_mj.model.motion import GroundMotion
+
+    def parse(label, lines, *, units=None, dt=None, name=None, max_abs=None):
+        values = [float(x) for x in lines[1].split()]
+        return GroundMotion.from_dt(values, float(lines[0].split()[1]), name=name or "mine", provenance=label)
+
+    fmt = readers.RecordFormat("mine", "a test format", (".mine",), lambda lines: lines[:1] == ["MINE 0.5"] or
+                               bool(lines) and lines[0].startswith("MINE "), parse)  # fmt: skip
+    readers.register_format(fmt, before="csv")
+    try:
+        path = tmp_path / "r.dat"
+        path.write_text("MINE 0.5\n1 2 3\n")
+        assert "mine" in ground_motion.FORMATS and list(FORMATS).index("mine") < list(FORMATS).index("csv")
+        np.testing.assert_array_equal(load_record(path).t, [0, 0.5, 1.0])
+    finally:
+        del readers.FORMATS["mine"]

@@ -817,11 +817,13 @@ FORMATS: dict[str, RecordFormat] = {}
 
 def register_format(fmt: RecordFormat, *, before: str | None = None) -> None:
     """Add (or replace) a format; ``before`` puts it ahead of that one in detection order."""
-    global FORMATS
+    if not isinstance(fmt, RecordFormat):
+        raise ValueError(f"register_format needs a RecordFormat, got {type(fmt).__name__}")
     items = [(k, v) for k, v in FORMATS.items() if k != fmt.name]
     at = next((i for i, (k, _) in enumerate(items) if k == before), len(items))
     items.insert(at, (fmt.name, fmt))
-    FORMATS = dict(items)
+    FORMATS.clear()  # in place: every module that imported FORMATS sees the new format
+    FORMATS.update(items)
 
 
 for _fmt in (
