@@ -9,6 +9,7 @@ never parses arguments.
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import multiprocessing
 import os
@@ -557,8 +558,6 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         if args.debug:
             raise
-        print(f"\n{command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
     except (SystemExit, GeneratorExit):
         raise
     except Exception as exc:  # noqa: BLE001 - every failure becomes one line; --debug shows the traceback
@@ -566,6 +565,11 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"{command}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_ERROR
+    # Interrupted. The interrupted frames are gone with the exception: collecting them closes their progress
+    # bars (which draw a last time) before the one line that says what happened.
+    gc.collect()
+    print(f"\n{command}: interrupted", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover

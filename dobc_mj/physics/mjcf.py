@@ -116,7 +116,7 @@ def building_xml(
     armature = GROUND_ARMATURE_RATIO * total
     ground_mass = GROUND_MASS_RATIO * total
     z = np.cumsum(structure.heights)
-    name = quoteattr(str(model_name or f"shear_frame_{n}"))
+    name = quoteattr("".join(c if c.isprintable() else " " for c in str(model_name or f"shear_frame_{n}")))
 
     pairs = sorted(set(k_links) | set(c_links) | {(i, i + 1) for i in range(n - 1)})
     lines = [
