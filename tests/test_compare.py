@@ -41,8 +41,9 @@ def _same(cell: str, value) -> bool:
     if isinstance(value, bool):
         return cell == str(value)
     if isinstance(value, float):
-        x = float(cell)
-        return x == value or (math.isnan(x) and math.isnan(value))
+        if math.isnan(value):
+            return cell == ""  # no NaN in a table: an undefined value is an empty cell
+        return float(cell) == value
     if isinstance(value, int):
         return int(cell) == value
     return cell == value
@@ -150,5 +151,5 @@ def test_divergence_is_reported_not_raised(tmp_path):
     assert divergence_counts(rows) == {"uncontrolled": 1, "lqr": 0}
     paths = write_outputs(rows, tmp_path)
     table = _read_csv(paths["csv"])
-    assert table[0]["J1"] == "inf" and table[1]["J1"] == "nan"
+    assert table[0]["J1"] == "inf" and table[1]["J1"] == ""
     assert "diverged at" in paths["markdown"].read_text()

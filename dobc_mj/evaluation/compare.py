@@ -321,8 +321,11 @@ def _row(name: str, task: EpisodeTask, out: dict, ref: dict) -> dict:
         elif ref["metrics"].diverged:
             status, div["reason"] = "reference diverged", f"uncontrolled reference {ref['metrics'].divergence}"
         else:
-            status = "ok"
-            J = {k: float(v) for k, v in benchmark_criteria(m, ref["metrics"]).as_dict().items()}
+            try:
+                J = {k: float(v) for k, v in benchmark_criteria(m, ref["metrics"]).as_dict().items()}
+                status = "ok"
+            except ValueError as exc:  # e.g. an all-zero reference: the criteria are undefined, not a number
+                status, div["reason"] = "error", f"criteria undefined: {exc}"
     return row | J | {"status": status} | div | peaks | {"wall_time_s": float(out["wall_time"])}
 
 
@@ -461,7 +464,7 @@ def _fmt(v) -> str:
         if math.isinf(v):
             return "inf" if v > 0 else "-inf"
         if math.isnan(v):
-            return "nan"
+            return "n/a"  # undefined (an error or a diverged reference): the row's status says why
         return f"{v:.4g}"
     return str(v)
 
@@ -496,7 +499,7 @@ def _csv_value(v) -> str:
     if v is None:
         return ""
     if isinstance(v, float):
-        return repr(v)  # round-trips exactly ('inf' and 'nan' included)
+        return "" if math.isnan(v) else repr(v)  # round-trips exactly ('inf' included); undefined is empty
     return str(v)
 
 
