@@ -241,8 +241,11 @@ def atomic_folder(path):
     target = Path(path)
     if target.exists() and not target.is_dir():
         raise NotADirectoryError(f"{target} is a file; expected a folder")
-    created = _make_parents(target.absolute().parent)
-    tmp = Path(tempfile.mkdtemp(prefix=_partial_name(target), dir=target.absolute().parent))
+    parent = target.absolute().parent
+    created = _make_parents(parent)
+    # Beside the target; inside it when only the (existing) target is writable: a rename needs one filesystem.
+    base = target if target.is_dir() and not os.access(parent, os.W_OK | os.X_OK) else parent
+    tmp = Path(tempfile.mkdtemp(prefix=_partial_name(target), dir=base))
     try:
         yield tmp
         _commit(tmp, target)
