@@ -43,8 +43,9 @@ def _same(cell: str, value) -> bool:
     if isinstance(value, bool):
         return cell == str(value)
     if isinstance(value, float):
-        x = float(cell)
-        return x == value or (math.isnan(x) and math.isnan(value))
+        if math.isnan(value):
+            return cell == ""  # no NaN in a table: an undefined value is an empty cell
+        return float(cell) == value
     if isinstance(value, int):
         return int(cell) == value
     return cell == value

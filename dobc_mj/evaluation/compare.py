@@ -362,11 +362,14 @@ def _row(name: str, task: EpisodeTask, out: dict, ref: dict) -> dict:
         elif ref["metrics"].diverged:
             status, div["reason"] = "reference diverged", f"uncontrolled reference {ref['metrics'].divergence}"
         else:
-            status = "ok"
-            if ref_a is not None and not ref_a.ok:
-                div["reason"] = f"uncontrolled reference: {ref_a}"
             W = float(np.sum(np.diag(_nominal(task.building).M))) * G  # the nominal building's weight, as the benchmarks
-            J = {k: float(v) for k, v in benchmark_criteria(m, ref["metrics"], weight=W).as_dict().items()}
+            try:
+                J = {k: float(v) for k, v in benchmark_criteria(m, ref["metrics"], weight=W).as_dict().items()}
+                status = "ok"
+                if ref_a is not None and not ref_a.ok:
+                    div["reason"] = f"uncontrolled reference: {ref_a}"
+            except ValueError as exc:  # e.g. an all-zero reference: the criteria are undefined, not a number
+                status, div["reason"] = "error", f"criteria undefined: {exc}"
     hy = {"building": task.building} | dict.fromkeys((*HYSTERETIC_CRITERIA, "peak_ductility", "damage"))
     h_run, h_ref = out.get("hysteretic"), ref.get("hysteretic")
     if h_run is not None:
@@ -570,7 +573,7 @@ def _fmt(v) -> str:
         if math.isinf(v):
             return "inf" if v > 0 else "-inf"
         if math.isnan(v):
-            return "nan"
+            return "n/a"  # undefined (an error or a diverged reference): the row's status says why
         return f"{v:.4g}"
     return str(v)
 
@@ -612,7 +615,7 @@ def _csv_value(v) -> str:
     if v is None:
         return ""
     if isinstance(v, float):
-        return repr(v)  # round-trips exactly ('inf' and 'nan' included)
+        return "" if math.isnan(v) else repr(v)  # round-trips exactly ('inf' included); undefined is empty
     return str(v)
 
 
