@@ -133,10 +133,12 @@ def test_import_dobc_mj_is_light():
 
 
 def test_only_the_simulation_layer_and_env_touch_mjdata():
-    allowed = {PKG / "physics" / "simulation.py", PKG / "physics" / "kernels.py", PKG / "physics" / "batch.py",
-               PKG / "physics" / "validate.py", PKG / "envs" / "shear_frame_v0.py"}  # fmt: skip
+    """MjData and mj_step appear only in dobc_mj.physics (minus the MJCF generator and the exact reference,
+    which are text and numpy) and in the env."""
+    text_only = {"dobc_mj.physics.mjcf", "dobc_mj.physics.reference"}
     for name, path in MODULES.items():
-        if path in allowed:
+        layer = name.split(".")[1] if "." in name else ""
+        if (layer in ("physics", "envs") and name not in text_only):
             continue
         tree = ast.parse(path.read_text())
         names = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} | {
