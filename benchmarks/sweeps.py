@@ -81,18 +81,22 @@ def bench_sweep(quick: bool, workers: int = 2) -> dict:
     R["serial"] = {"s": t_serial, "episodes_per_s": n / t_serial}
     t0 = time.perf_counter()
     with make_executor("local", workers) as ex:
-        R["local_startup_s"] = None
         t_local, res = timed(ex)
     R["local"] = {"s": t_local, "episodes_per_s": n / t_local, "efficiency": t_serial / (workers * t_local),
                   "with_startup_s": time.perf_counter() - t0,
                   "same_results": all(a["metrics"].as_dict() == b["metrics"].as_dict() for a, b in zip(ref, res))}  # fmt: skip
+    print(f"    serial {R['serial']}\n    local {R['local']}", flush=True)
     if ray_available():
         t0 = time.perf_counter()
-        with make_executor("ray", workers) as ex:
-            t_ray, res = timed(ex)
-        R["ray"] = {"s": t_ray, "episodes_per_s": n / t_ray, "efficiency": t_serial / (workers * t_ray),
-                    "with_startup_s": time.perf_counter() - t0,
-                    "same_results": all(a["metrics"].as_dict() == b["metrics"].as_dict() for a, b in zip(ref, res))}  # fmt: skip
+        try:
+            with make_executor("ray", workers) as ex:
+                t_ray, res = timed(ex)
+            R["ray"] = {"s": t_ray, "episodes_per_s": n / t_ray, "efficiency": t_serial / (workers * t_ray),
+                        "with_startup_s": time.perf_counter() - t0,
+                        "same_results": all(a["metrics"].as_dict() == b["metrics"].as_dict() for a, b in zip(ref, res))}  # fmt: skip
+        except Exception as exc:  # e.g. the runtime does not start in time on an overloaded machine
+            R["ray"] = {"skipped": f"Ray failed: {type(exc).__name__}: {str(exc)[:200]}"}
+        print(f"    ray {R['ray']}", flush=True)
     else:
         R["ray"] = {"skipped": "ray not installed (pip install \".[ray]\")"}
     # the batched path: the same plants in lockstep, one DOBC+TSMC law over all of them

@@ -111,3 +111,9 @@ def test_compare_on_ray_equals_the_local_pool_exactly(ray_runtime):
     strip = [[(k, v) for k, v in r.items() if k not in drop] for r in local]
     assert [[(k, v) for k, v in r.items() if k not in drop] for r in on_ray] == strip
     assert all(r["status"] == "ok" for r in local) and local[0]["J1"] < 1
+
+
+def test_a_function_the_workers_cannot_import_is_a_clear_error():
+    with ex.LocalExecutor(2) as pool:
+        with pytest.raises(ValueError, match="module-level functions only"):
+            pool.map(lambda x: x, [1, 2], progress=False)

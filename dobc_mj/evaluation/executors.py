@@ -191,6 +191,13 @@ class LocalExecutor(Executor):
             for i, task in enumerate(tasks):
                 yield i, fn(task)
             return
+        import pickle
+
+        try:  # a function the workers cannot import would fail in the pool's feeder thread, not here
+            pickle.dumps(fn)
+        except (pickle.PicklingError, AttributeError, TypeError) as exc:
+            raise ValueError(f"the local backend runs module-level functions only; {fn!r} cannot be sent to a "
+                             f"worker ({exc})") from None
         attempts = [0] * len(tasks)
         todo = list(range(len(tasks)))
         while todo:
