@@ -28,6 +28,7 @@ the local pool).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import sys
@@ -80,6 +81,26 @@ def _setup_once(token: str, factories: dict) -> None:
     if token not in _DONE_SETUPS:
         _install_controllers(factories)
         _DONE_SETUPS.add(token)
+
+
+#: Thread pools of the numerical libraries a worker would otherwise size to the whole machine.
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _one_thread_per_worker():
+    """Workers started inside see one BLAS/OpenMP thread each (as Ray's workers do), unless the user chose.
+
+    A pool runs one episode per core; a second BLAS thread per worker only competes for the same cores.
+    """
+    added = [k for k in _THREAD_VARIABLES if k not in os.environ]
+    for k in added:
+        os.environ[k] = "1"
+    try:
+        yield
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 def _progress(total: int, desc: str, unit: str, enabled: bool):
@@ -203,7 +224,8 @@ class LocalExecutor(Executor):
         while todo:
             if self._pool is None:
                 self._pool = self._new_pool()
-            futures = {self._pool.submit(fn, tasks[i]): i for i in todo}
+            with _one_thread_per_worker():  # workers are spawned while tasks are submitted
+                futures = {self._pool.submit(fn, tasks[i]): i for i in todo}
             lost = []
             pending = set(futures)
             while pending:
