@@ -157,7 +157,7 @@ def test_sigint_leaves_whole_rows_and_the_rerun_resumes(tmp_path):
     assert 3 <= kept < 10
     done = subprocess.run(cmd + ["0"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert f"resumed from the table" in done.stdout and f", {kept} resumed" in done.stdout
+    assert "resumed from the table" in done.stdout and f", {kept} resumed" in done.stdout
     final = list(csv.reader(table.read_text().splitlines()))
     assert final[: len(first)] == first  # the finished episodes were kept, not rerun
     keys = [(r[0], r[1], r[3]) for r in final[1:]]
