@@ -124,7 +124,7 @@ def run_ida_job(controllers=DEFAULT_IDA_CONTROLLERS, records=None, *, im: str = 
     cfg_path, table_path = folder / "ida_config.json", folder / TABLE_NAME
     if fresh:
         table_path.unlink(missing_ok=True)
-    if table_path.exists() and cfg_path.exists():
+    if table_path.exists() and cfg_path.exists() and SweepTable(table_path, TABLE_COLUMNS, TABLE_KEY).rows():
         old = json.loads(cfg_path.read_text())
         if _jsonable(old) != _jsonable(json.loads(json.dumps(config))):
             raise ValueError(f"{table_path} was made with other settings ({cfg_path}); pass --fresh to start over "
