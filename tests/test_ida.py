@@ -163,3 +163,14 @@ def test_sigint_leaves_whole_rows_and_the_rerun_resumes(tmp_path):
     keys = [(r[0], r[1], r[3]) for r in final[1:]]
     assert len(keys) == len(set(keys)) == 10  # 2 curves × 5 runs, none twice
     assert (out / "ida.md").exists() and (out / "ida_curves.png").stat().st_size > 10_000
+
+
+def test_a_table_made_with_other_settings_is_refused_before_any_simulation(tmp_path):
+    from dobc_mj.evaluation.ida import TABLE_COLUMNS, TABLE_KEY
+    from dobc_mj.jobs.ida import TABLE_NAME, run_ida_job
+
+    (tmp_path / "ida_config.json").write_text('{"im": "pga", "duration": 9.0}')
+    SweepTable(tmp_path / TABLE_NAME, TABLE_COLUMNS, TABLE_KEY).append(
+        {"controller": "lqr", "record": "elcentro", "im_name": "pga", "im": 0.1, "status": "ok"})
+    with pytest.raises(ValueError, match="made with other settings"):
+        run_ida_job(["lqr"], ["elcentro"], output=tmp_path, executor="serial", duration=1.0, progress=False)
