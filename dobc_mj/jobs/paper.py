@@ -647,10 +647,9 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
 def _figure_note(config: PaperConfig, motion) -> str:
     """What every figure was run with: record, PGA, ω0, model, step."""
     xi0 = ", ".join(f"{x:g}" for x in config.xi0)
-    return (f"{motion.name}, PGA {motion.pga_g:.3f} g, {motion.duration:.2f} s · ω0 = V ξ with the paper's W, V, "
-            f"ξ(0) = ({xi0}) · observer: {config.observer} · MuJoCo RK4, h = {config.timestep * 1e3:g} ms, "
-            f"control every {config.control_period * 1e3:g} ms · force limit: {_fmt_force(config.force_limit)} · "
-            "controller designed on the nominal model")
+    return (f"{motion.name}, PGA {motion.pga_g:.3f} g, {motion.duration:.2f} s · ω0 = V ξ (the paper's W, V), "
+            f"ξ(0) = ({xi0}) · observer {config.observer} · RK4, h = {config.timestep * 1e3:g} ms, control "
+            f"{config.control_period * 1e3:g} ms · force limit {_fmt_force(config.force_limit)} · design: nominal model")
 
 
 def _replays(cases: list[PaperCase], folder: Path) -> list[str]:

@@ -108,7 +108,7 @@ def paper_figures(cases, th2: dict, factors, *, note: str | None = None,
     def save(fig, name):
         # The tight layout runs when the figure is drawn (saved), in one pass with the drawing.
         if note:
-            fig.text(0.005, 0.005, note, fontsize=6.5, color="0.35", ha="left", va="bottom")
+            fig.text(0.005, 0.005, note, fontsize=6.5, color="0.35", ha="left", va="bottom", wrap=True)
             fig.set_layout_engine("tight", rect=(0, 0.035, 1, 1))
         else:
             fig.set_layout_engine("tight")
