@@ -31,6 +31,7 @@ from dobc_mj.atomic import atomic_folder, check_output_folder, jsonable
 from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
 from dobc_mj.model.ground_motion import load_record
 from dobc_mj.evaluation.metrics import benchmark_criteria, response_metrics
+from dobc_mj.physics.batch import run_batch
 from dobc_mj.physics.simulation import ShearFrameSim, SimResult
 from dobc_mj.model.structure import Structure, paper_building
 from dobc_mj.model.units import G
@@ -177,14 +178,6 @@ def _map_row(factor: float, reading: str, res: SimResult) -> dict:
     }  # fmt: skip
 
 
-def _run_batch():
-    try:  # the batched sweep's module (physics.batch) once the kernels are split; physics.kernels before
-        from dobc_mj.physics.batch import run_batch
-    except ImportError:
-        from dobc_mj.physics.kernels import run_batch
-    return run_batch
-
-
 @dataclass(frozen=True)
 class _MapChunk:
     """Robustness-map plants run together by the batched path (``run_batch``), one thread per chunk.
@@ -201,7 +194,7 @@ class _MapChunk:
         nominal, motion, exo = _inputs(cfg.record, cfg.duration, tuple(cfg.xi0))
         plants = [nominal.perturbed(f, r) for f, r in self.plants]
         _, ground = ShearFrameSim(nominal, timestep=cfg.timestep).ground_on_grid(motion)
-        res = _run_batch()(plants, ground, _controller(cfg, nominal), exosystem=exo,
+        res = run_batch(plants, ground, _controller(cfg, nominal), exosystem=exo,
                            control_period=cfg.control_period, timestep=cfg.timestep, force_limit=cfg.force_limit,
                            nthread=1)  # fmt: skip
         rows = []
