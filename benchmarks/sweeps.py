@@ -105,10 +105,7 @@ def bench_sweep(quick: bool, workers: int = 2) -> dict:
     from dobc_mj.model.structure import paper_building
     from dobc_mj.physics.simulation import ShearFrameSim
 
-    try:
-        from dobc_mj.physics.batch import run_batch
-    except ImportError:
-        from dobc_mj.physics.kernels import run_batch
+    from dobc_mj.physics.batch import run_batch
     nominal = paper_building()
     plants = [t.perturbation.plant(nominal) for t in tasks]
     _, ground = ShearFrameSim(nominal).ground_on_grid(episode_motion("elcentro", 1.0, duration))
