@@ -145,6 +145,9 @@ def add_paper_parser(subparsers):
     p.add_argument("--recordings", default="recordings", help="folder for the .rrd replays (default recordings)")
     p.add_argument("--no-replays", action="store_true", help="do not write Rerun replays")
     p.add_argument("--no-sweep", action="store_true", help="skip the robustness map (extra perturbation factors)")
+    p.add_argument("--building", default="paper", choices=tuple(BUILDINGS),
+                   help="simulated building: the paper's linear frame (default) or a hysteretic variant; the "
+                   "controller keeps the linear model")
     p.add_argument("--json", metavar="FILE", help="also copy summary.json to FILE")
     p.set_defaults(func=_cmd_paper)
     return p
@@ -157,7 +160,7 @@ def _cmd_paper(args) -> int:
         raise ValueError(f"--xi0 must be comma-separated numbers, got {args.xi0!r}") from None
     config = PaperConfig(record=args.record, duration=args.duration, timestep=args.timestep,
                          control_period=args.control_period, observer=args.observer, xi0=xi0,
-                         force_limit=args.force_limit, replays=not args.no_replays,
+                         force_limit=args.force_limit, replays=not args.no_replays, building=args.building,
                          **({"sweep": ()} if args.no_sweep else {}))
     out = Path(args.output)
     print(f"dobc-mj paper: writing into {out.resolve()}")

@@ -30,7 +30,7 @@ from dobc_mj.evaluation.metrics import benchmark_criteria, response_metrics
 from dobc_mj.physics.simulation import ShearFrameSim, SimResult
 from dobc_mj.model.structure import Structure, paper_building
 from dobc_mj.model.units import G
-from dobc_mj.viz.figures import paper_figures, save_figure
+from dobc_mj.viz.figures import hysteresis_loops_figure, paper_figures, save_figure
 
 __all__ = ["PaperConfig", "PaperCase", "run_paper", "CLAIM_THRESHOLDS"]
 
@@ -78,6 +78,9 @@ class PaperConfig:
     sweep : tuple of float
         Extra perturbation factors run controlled-only for every reading, to locate where the closed loop
         stops being stable (the report's robustness map); () to skip.
+    building : str
+        The simulated building (:data:`dobc_mj.model.structure.BUILDINGS`): ``"paper"`` (default) or a
+        hysteretic variant such as ``"paper-bilinear"``; the controller and observer keep the linear frame.
     """
 
     record: str = "elcentro"
@@ -91,6 +94,7 @@ class PaperConfig:
     force_limit: float | None = None
     replays: bool = True
     sweep: tuple = (-0.20, -0.10, -0.05, -0.02, 0.10, 0.25)
+    building: str = "paper"
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -118,6 +122,14 @@ def _cases(config: PaperConfig) -> list[tuple[str, str, float, str]]:
     return cases
 
 
+def _plant_base(config: PaperConfig) -> Structure:
+    """The simulated building before perturbation: the paper's frame or a hysteretic variant
+    (:data:`dobc_mj.model.structure.BUILDINGS`); controllers keep the paper's linear frame as their model."""
+    from dobc_mj.model.structure import building
+
+    return building(config.building)
+
+
 def _simulate(config: PaperConfig, progress: bool) -> tuple[list[PaperCase], object, object]:
     from dobc_mj.control.registry import make_controller, make_observer_design
 
@@ -135,7 +147,8 @@ def _simulate(config: PaperConfig, progress: bool) -> tuple[list[PaperCase], obj
 
         bar = tqdm(total=len(specs), desc="dobc-mj paper", unit="case")
     for key, label, factor, reading in specs:
-        plant = nominal if factor == 0 else nominal.perturbed(factor, reading)
+        base = _plant_base(config)
+        plant = base if factor == 0 else base.perturbed(factor, reading)
         sim = ShearFrameSim(plant, timestep=config.timestep, force_limit=config.force_limit)
         unc = sim.run_record(motion, exosystem=exo)
         ctl = make_controller("dobc-tsmc", nominal, observer=config.observer)
@@ -167,7 +180,7 @@ def _robustness_map(config: PaperConfig, cases: list[PaperCase], motion, progres
         for r in config.readings:
             res = done.get((f, r)) or (done.get((0.0, "MCK")) if f == 0 else None)
             if res is None:
-                plant = nominal.perturbed(f, r)
+                plant = _plant_base(config).perturbed(f, r)
                 sim = ShearFrameSim(plant, timestep=config.timestep, force_limit=config.force_limit)
                 res = sim.run_record(motion, controller=make_controller("dobc-tsmc", nominal, observer=config.observer),
                                      control_period=config.control_period, exosystem=exo)
@@ -320,23 +333,29 @@ def _claims(cases: list[PaperCase], rows: dict, th2: dict, obs: dict, chat: floa
         claim="DOBC+TSMC attenuates the seismic vibration very well (Fig. 1)",
         criterion=f"peak and RMS |d| of storeys 1 and 4 reduced by ≥ {thr['attenuation_percent']:.0f} %",
         measured=meas, verdict=_verdict(_attenuated(nom))))
-    entry = th2["entry_time_s_region"]
-    entry_d = th2["entry_time_state_region"]
-    if th2["Delta"] >= th2["max_s_norm"]:
-        verdict = "holds only vacuously"
-        why = " — Δ exceeds ‖s‖ everywhere, so the region says nothing about 2.12 s"
+    if not th2:  # the nominal controlled run diverged: Theorem 2 has no trajectory to be checked on
+        claims.append(dict(
+            claim="The trajectory converges into the region of Theorem 2 in 2.12 s (Fig. 1, 4b)",
+            criterion="‖s‖ ≤ Δ of (16) from t ≤ 2.12 s to the end",
+            measured=f"the nominal run {nom['divergence']}", verdict="does not hold"))
     else:
-        verdict = "holds" if entry is not None and entry <= thr["convergence_time_s"] else "does not hold"
-        why = ""
-    inst = th2["entry_time_instantaneous"]
-    claims.append(dict(
-        claim="The trajectory converges into the region of Theorem 2 in 2.12 s (Fig. 1, 4b)",
-        criterion="‖s‖ ≤ Δ of (16), ‖ω1‖ = sup|ẍg|, from t ≤ 2.12 s to the end (and the state region (15))",
-        measured=(f"Δ = {th2['Delta']:.3g} m (Δ1 = {th2['Delta1']:.3g}, Δ2 = {th2['Delta2']:.3g}), region (15): "
-                  f"|d_i| ≤ {th2['region_d_m'][0]:.3g} m; max ‖s‖ = {th2['max_s_norm']:.3g} m at "
-                  f"{th2['t_max_s_norm']:.2f} s; ‖s‖ ≤ Δ from {_fmt_t(entry)}, state region from {_fmt_t(entry_d)}"
-                  f"{why}. With the instantaneous ‖ω1(t)‖ instead, ‖s(t)‖ ≤ Δ(t) from {_fmt_t(inst)}"),
-        verdict=verdict))
+        entry = th2["entry_time_s_region"]
+        entry_d = th2["entry_time_state_region"]
+        if th2["Delta"] >= th2["max_s_norm"]:
+            verdict = "holds only vacuously"
+            why = " — Δ exceeds ‖s‖ everywhere, so the region says nothing about 2.12 s"
+        else:
+            verdict = "holds" if entry is not None and entry <= thr["convergence_time_s"] else "does not hold"
+            why = ""
+        inst = th2["entry_time_instantaneous"]
+        claims.append(dict(
+            claim="The trajectory converges into the region of Theorem 2 in 2.12 s (Fig. 1, 4b)",
+            criterion="‖s‖ ≤ Δ of (16), ‖ω1‖ = sup|ẍg|, from t ≤ 2.12 s to the end (and the state region (15))",
+            measured=(f"Δ = {th2['Delta']:.3g} m (Δ1 = {th2['Delta1']:.3g}, Δ2 = {th2['Delta2']:.3g}), region (15): "
+                      f"|d_i| ≤ {th2['region_d_m'][0]:.3g} m; max ‖s‖ = {th2['max_s_norm']:.3g} m at "
+                      f"{th2['t_max_s_norm']:.2f} s; ‖s‖ ≤ Δ from {_fmt_t(entry)}, state region from {_fmt_t(entry_d)}"
+                      f"{why}. With the instantaneous ‖ω1(t)‖ instead, ‖s(t)‖ ≤ Δ(t) from {_fmt_t(inst)}"),
+            verdict=verdict))
     for f in sorted({c.factor for c in cases if c.factor != 0}):
         sub = [c for c in cases if c.factor == f]
         parts = []
@@ -447,18 +466,36 @@ def _report(summary: dict, figures: dict[str, str]) -> str:
                              else f"stable, peak d4 {100 * r['peak_d4_m']:.2f} cm")
             lines.append(f"| {f:+.0%} | " + " | ".join(cells) + " |")
         lines.append("")
+    th = summary["theorem2"]
+    if not th:  # the nominal controlled run diverged
+        lines += ["## Theorem 2 on the nominal run", "", "* Not evaluated: the nominal controlled run diverged.", ""]
+    else:
+        lines += [
+            "## Theorem 2 on the nominal run",
+            "",
+            f"* ‖ω1‖ taken as sup |ẍg| = {summary['theorem2']['omega1_sup_mps2']:.3f} m/s², λ = {summary['theorem2']['lam']:.3g}.",
+            f"* Δ1 = {summary['theorem2']['Delta1']:.4g}, Δ2 = {summary['theorem2']['Delta2']:.4g}, Δ = {summary['theorem2']['Delta']:.4g} (16).",
+            f"* Region (15): |d_i| ≤ {', '.join(f'{x:.3g}' for x in summary['theorem2']['region_d_m'])} m, "
+            f"|ḋ_i| ≤ {', '.join(f'{x:.3g}' for x in summary['theorem2']['region_d_dot_mps'])} m/s.",
+            f"* ‖s‖ ≤ Δ from {_fmt_t(summary['theorem2']['entry_time_s_region'])}; state region from "
+            f"{_fmt_t(summary['theorem2']['entry_time_state_region'])}.",
+            f"* Settling-time bound (17) evaluated at the peak of ‖s‖: {_fmt_T(summary['theorem2']['T_bound_at_peak_s'])}; "
+            f"applicable on {100 * summary['theorem2']['T_bound_finite_fraction']:.1f} % of the samples.",
+            "",
+        ]
+    if "hysteresis" in summary:
+        lines += ["## Hysteretic storeys: ductility demand and J7–J10", "",
+                  "μ_i = max |δ_i| / δ_y,i (uncontrolled → controlled); J7–J10 of the nonlinear benchmark (Ohtori et "
+                  "al. 2004) with the storeys as the plastic connections. Loops: `hysteresis_loops.png`.", "",
+                  "| run | peak μ per storey | plastic storeys | J7 | J8 | J9 | J10 |", "| --- | --- | --- | --- | --- | --- | --- |"]
+        for key, h in summary["hysteresis"].items():
+            mu_u = ", ".join(f"{x:.2f}" for x in h["uncontrolled_peak_ductility"])
+            mu_c = ", ".join(f"{x:.3g}" for x in h.get("controlled_peak_ductility", []))
+            J = " | ".join(f"{h.get(k, float('nan')):.3g}" for k in ("J7", "J8", "J9", "J10"))
+            lines.append(f"| {summary['cases'][key]['label']} | {mu_u} → {mu_c} | {h['uncontrolled_plastic_storeys']} → "
+                         f"{h.get('controlled_plastic_storeys', '—')} | {J} |")
+        lines.append("")
     lines += [
-        "## Theorem 2 on the nominal run",
-        "",
-        f"* ‖ω1‖ taken as sup |ẍg| = {summary['theorem2']['omega1_sup_mps2']:.3f} m/s², λ = {summary['theorem2']['lam']:.3g}.",
-        f"* Δ1 = {summary['theorem2']['Delta1']:.4g}, Δ2 = {summary['theorem2']['Delta2']:.4g}, Δ = {summary['theorem2']['Delta']:.4g} (16).",
-        f"* Region (15): |d_i| ≤ {', '.join(f'{x:.3g}' for x in summary['theorem2']['region_d_m'])} m, "
-        f"|ḋ_i| ≤ {', '.join(f'{x:.3g}' for x in summary['theorem2']['region_d_dot_mps'])} m/s.",
-        f"* ‖s‖ ≤ Δ from {_fmt_t(summary['theorem2']['entry_time_s_region'])}; state region from "
-        f"{_fmt_t(summary['theorem2']['entry_time_state_region'])}.",
-        f"* Settling-time bound (17) evaluated at the peak of ‖s‖: {_fmt_T(summary['theorem2']['T_bound_at_peak_s'])}; "
-        f"applicable on {100 * summary['theorem2']['T_bound_finite_fraction']:.1f} % of the samples.",
-        "",
         "## Metrics per run",
         "",
         "Peaks over the record; reductions against the uncontrolled run of the same plant; U as a fraction of the storey weight m_i g.",
@@ -546,6 +583,12 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
     for name, fig in paper_figures(cases, th2, config.factors).items():
         save_figure(fig, folder / name)
         figures[name.removesuffix(".png")] = name
+    if nom.plant.hysteresis is not None:  # a yielding building: loops, ductility and J7–J10 of every case
+        summary["hysteresis"] = _hysteresis_summary(cases)
+        fig = hysteresis_loops_figure({"uncontrolled": nom.uncontrolled, "DOBC+TSMC": nom.controlled}, nom.plant,
+                                      title=f"{nom.plant.name}: storey force vs drift (nominal case)")  # fmt: skip
+        save_figure(fig, folder / "hysteresis_loops.png")
+        figures["hysteresis_loops"] = "hysteresis_loops.png"
     summary["figures"] = figures
     if config.replays and recordings is not None:
         summary["recordings"] = _replays(cases, Path(recordings))
@@ -553,6 +596,25 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
     (folder / "report.md").write_text(_report(summary, figures))
     return summary
+
+
+def _hysteresis_summary(cases: list[PaperCase]) -> dict:
+    """Per case: peak ductility demand per storey (uncontrolled, controlled), storeys that yielded, J7–J10."""
+    from dobc_mj.evaluation.metrics import hysteretic_criteria, hysteretic_response
+
+    out = {}
+    for c in cases:
+        u = hysteretic_response(c.uncontrolled, c.plant)
+        row = {"uncontrolled_peak_ductility": u.peak_ductility.tolist(), "uncontrolled_plastic_storeys": u.plastic_storeys}
+        if not c.uncontrolled.diverged:
+            r = hysteretic_response(c.controlled, c.plant)
+            row |= {"controlled_peak_ductility": r.peak_ductility.tolist(), "controlled_plastic_storeys": r.plastic_storeys}
+            try:
+                row |= hysteretic_criteria(r, u, c.plant).as_dict()
+            except ValueError as exc:
+                row["criteria_error"] = str(exc)
+        out[c.key] = row
+    return out
 
 
 def _replays(cases: list[PaperCase], folder: Path) -> list[str]:

@@ -98,7 +98,8 @@ def paper_figures(cases, th2: dict, factors) -> dict[str, Figure]:
     for i in range(s.shape[1]):
         ax.plot(res.t, s[:, i], lw=0.8, label=f"s{i + 1}")
     ax.plot(res.t, np.linalg.norm(s, axis=1), color="k", lw=1, label="‖s‖")
-    ax.axhline(th2["Delta"], color="k", ls=":", lw=1, label=f"Δ = {th2['Delta']:.3g}")
+    if "Delta" in th2:  # absent when the nominal controlled run diverged
+        ax.axhline(th2["Delta"], color="k", ls=":", lw=1, label=f"Δ = {th2['Delta']:.3g}")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("s (m)")
     ax.set_title(r"(b) sliding variables $s = d + \beta\,\mathrm{sig}(\dot d)^\gamma$ (12)", fontsize=9)
@@ -110,6 +111,10 @@ def paper_figures(cases, th2: dict, factors) -> dict[str, Figure]:
     for ax, i in zip(axes, (3, 0)):
         ax.plot(nom.uncontrolled.d[:, i] * 100, nom.uncontrolled.d_dot[:, i], color="0.7", lw=0.5, label="uncontrolled")
         ax.plot(res.d[:, i] * 100, res.d_dot[:, i], color="C3", lw=0.7, label="DOBC+TSMC")
+        if "region_d_m" not in th2:  # the nominal controlled run diverged: no Theorem 2 region
+            ax.set_xlabel(f"d{i + 1} (cm)")
+            ax.set_title(f"storey {i + 1}: phase-plane trajectory", fontsize=9)
+            continue
         dm, vm = th2["region_d_m"][i] * 100, th2["region_d_dot_mps"][i]
         ax.add_patch(Rectangle((-dm, -vm), 2 * dm, 2 * vm, fill=False, ls=":", lw=1, label="region (15)"))
         xl = 1.2 * np.max(np.abs(nom.uncontrolled.d[:, i])) * 100
