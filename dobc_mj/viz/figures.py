@@ -243,12 +243,21 @@ def hysteresis_loops_figure(runs: dict, structure, *, title: str = "") -> Figure
     n = structure.n
     fig, axes = _subplots(1, n, figsize=(3.3 * n, 3.3), squeeze=False, constrained_layout=True)
     dy = structure.yield_drift()
+    lim = np.zeros((n, 2))  # axis half-ranges from the runs that did not diverge (a run-away would hide the loops)
     for j, (label, run) in enumerate(runs.items()):
         V = storey_forces(run, structure)
+        x = np.asarray(run.drift)
+        diverged = getattr(run, "divergence", None) is not None
         for i in range(n):
-            axes[0][i].plot(np.asarray(run.drift)[:, i] * 1e3, V[:, i] / 1e6, lw=0.7, color=f"C{j}", label=label)
+            axes[0][i].plot(x[:, i] * 1e3, V[:, i] / 1e6, lw=0.7, color=f"C{j}",
+                            label=label + (" (diverged)" if diverged else ""))
+            if not diverged:
+                lim[i] = np.maximum(lim[i], [np.max(np.abs(x[:, i])) * 1e3, np.max(np.abs(V[:, i])) / 1e6])
     for i in range(n):
         ax = axes[0][i]
+        if np.all(lim[i] > 0):
+            ax.set_xlim(-1.3 * lim[i, 0], 1.3 * lim[i, 0])
+            ax.set_ylim(-1.3 * lim[i, 1], 1.3 * lim[i, 1])
         if np.isfinite(dy[i]):
             for sgn in (-1, 1):
                 ax.axvline(sgn * dy[i] * 1e3, color="0.5", lw=0.6, ls=":")
