@@ -134,7 +134,8 @@ def test_import_dobc_mj_is_light():
 
 def test_only_the_simulation_layer_and_env_touch_mjdata():
     allowed = {PKG / "physics" / "simulation.py", PKG / "physics" / "kernels.py", PKG / "physics" / "batch.py",
-               PKG / "physics" / "validate.py", PKG / "envs" / "shear_frame_v0.py"}  # fmt: skip
+               PKG / "physics" / "validate.py", PKG / "envs" / "shear_frame_v0.py",
+               PKG / "physics" / "hysteresis.py"}  # fmt: skip  (hysteresis: MuJoCo callbacks of hysteretic storeys)
     for name, path in MODULES.items():
         if path in allowed:
             continue

@@ -69,7 +69,7 @@ def validate(
         raise RuntimeError(f"the uncontrolled run {res.divergence}")
     err = relative_rms_error(res.d, ref.d)
     drift_ref = np.diff(np.hstack([np.zeros((ref.d.shape[0], 1)), ref.d]), axis=1)
-    bs_ref = ref.d @ sim._kg + ref.d_dot @ sim._cg
+    bs_ref = ref.d @ structure.spring_network("K")[0] + ref.d_dot @ structure.spring_network("C")[0]
     kpk = np.argmax(np.abs(res.d), axis=0)
     kpk_ref = np.argmax(np.abs(ref.d), axis=0)
     out["storeys"] = [
