@@ -116,7 +116,8 @@ def building_xml(
         "     Springs/dampers: joint stiffness/damping of x_i = element from storey i to the ground;",
         "           fixed tendon drift_i (d_i - d_{i-1}) and link_i_j (d_j - d_i) = elements between storeys.",
         "     Actuators: u_i = control force on storey i (N). Exogenous forces enter as qfrc_applied on x_i.",
-        f"     Ground armature {armature:.4g} kg = {GROUND_ARMATURE_RATIO:g} x total storey mass. -->",
+        f"     Ground armature {armature:.4g} kg = {GROUND_ARMATURE_RATIO:g} x total storey mass."
+        + _hysteresis_header(structure) + " -->",
         f'<mujoco model="{name}">',
         '  <compiler angle="radian" autolimits="true"/>',
         f'  <option timestep="{_num(timestep)}" integrator="{integrator}"/>',
@@ -234,6 +235,19 @@ def building_xml(
 BOUCWEN_TAG = 15.0051
 #: biasprm[9] of a bilinear storey's actuator.
 BILINEAR_TAG = 15.0052
+
+
+def _hysteresis_header(structure: Structure) -> str:
+    """Header lines naming the hysteretic storeys (empty for a linear frame: its file is unchanged)."""
+    if structure.hysteresis is None:
+        return ""
+    kinds = ", ".join(f"{i + 1}: {'linear' if h is None else h.kind}" for i, h in enumerate(structure.hysteresis))
+    return (
+        f"\n     Hysteretic storeys ({kinds}): storey springs keep the hardening part alpha k_i; actuators hyst_i"
+        "\n           add the rest (bilinear: on tendon yield_i, plastic drift in mjData.plastic, force from"
+        "\n           mjcb_act_bias; Bouc-Wen: activation z, dyntype user, rate from mjcb_act_dyn). The callbacks"
+        "\n           are installed by dobc_mj.physics.hysteresis.install(); without them the model is not valid."
+    )
 
 
 def _hysteresis_linear_springs(structure: Structure, kg, k_links):
