@@ -147,16 +147,18 @@ def _frame(name: str) -> Structure:
     return paper_hysteretic(name)
 
 
-def _timed_run(structure, motion, duration, h, integrator):
-    """Drift (N, n) on the grid k h and the wall time per step (best of the run; uncontrolled, in C)."""
+def _timed_run(structure, motion, duration, h, integrator, repeat: int = 3):
+    """Drift (N, n) on the grid k h and the wall time per step (best of ``repeat`` runs; uncontrolled, in C)."""
     import time
 
     sim = ShearFrameSim(structure, timestep=h, integrator=integrator)
     _, a = sim.ground_on_grid(motion, duration)
     sim.run(a[: min(a.size, 200)])  # warm-up (callbacks, caches)
-    start = time.perf_counter()
-    res = sim.run(a)
-    wall = time.perf_counter() - start
+    wall = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        res = sim.run(a)
+        wall = min(wall, time.perf_counter() - start)
     return res, wall / max(1, a.size - 1)
 
 
@@ -311,19 +313,21 @@ def format_study_markdown(study: dict) -> str:
     hs = study["timesteps_s"]
     lines = [
         f"Record: {study['record']}, first {study['duration_s']:g} s. Error: relative RMS of the inter-storey drift, "
-        "worst storey, against the reference. Cost: wall time per physics step (uncontrolled, stepped in C).",
+        "worst storey, against the reference. Order: between the step nearest 1 ms and the next larger one (all "
+        "pairs in the JSON). Cost: wall time per physics step (uncontrolled, stepped in C; noisy on a shared machine).",
         f"OpenSees: {study['opensees']}.",
         "",
     ]
     for fname, fr in study["frames"].items():
         lines += [f"### {fname} frame ({fr['structure']}); reference: {fr['reference']}", ""]
-        head = "| engine | " + " | ".join(f"{h * 1e3:g} ms" for h in hs) + " | order (finest pair) | cost/step µs (1 ms) | "
+        head = "| engine | " + " | ".join(f"{h * 1e3:g} ms" for h in hs) + " | order (1 → 2 ms) | cost/step µs (1 ms) | "
         head += " | ".join(f"h for {t:g}" for t in study["targets"]) + " |"
         lines += [head, "|" + "---|" * (len(hs) + 3 + len(study["targets"]))]
         for eng, row in fr["engines"].items():
             errs = ["diverged" if dv else f"{e:.1e}" for e, dv in zip(row["error"], row["diverged"])]
-            orders = [o for o in row["order"] if o is not None]
             j1 = min(range(len(row["timestep_s"])), key=lambda j: abs(row["timestep_s"][j] - 1e-3))
+            # the order between the step nearest 1 ms and the next larger one (the finest pairs may sit on round-off)
+            orders = [row["order"][j1]] if j1 < len(row["order"]) and row["order"][j1] is not None else []
             steps = []
             for t in study["targets"]:
                 v = row["step_for"][f"{t:g}"]
