@@ -422,6 +422,8 @@ def summarise(R: dict) -> tuple[list[tuple], dict]:
 
 
 def print_table(rows, verdict) -> None:
+    if not rows:  # e.g. only item (8), which prints its own lines
+        return
     w = max(len(r[0]) for r in rows) + 2
     print()
     for a, b, c in rows:
