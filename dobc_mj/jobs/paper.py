@@ -35,7 +35,7 @@ from dobc_mj.physics.batch import run_batch
 from dobc_mj.physics.simulation import ShearFrameSim, SimResult
 from dobc_mj.model.structure import Structure, paper_building
 from dobc_mj.model.units import G
-from dobc_mj.viz.figures import paper_figures, save_figure_task
+from dobc_mj.viz.figures import hysteresis_loops_figure, paper_figures, save_figure_task
 
 __all__ = ["PaperConfig", "PaperCase", "run_paper", "metrics_row", "CLAIM_THRESHOLDS"]
 
@@ -83,6 +83,9 @@ class PaperConfig:
     sweep : tuple of float
         Extra perturbation factors run controlled-only for every reading, to locate where the closed loop
         stops being stable (the report's robustness map); () to skip.
+    building : str
+        The simulated building (:data:`dobc_mj.model.structure.BUILDINGS`): ``"paper"`` (default) or a
+        hysteretic variant such as ``"paper-bilinear"``; the controller and observer keep the linear frame.
     """
 
     record: str = "elcentro"
@@ -96,6 +99,7 @@ class PaperConfig:
     force_limit: float | None = None
     replays: bool = True
     sweep: tuple = (-0.20, -0.10, -0.05, -0.02, 0.10, 0.25)
+    building: str = "paper"
 
     def __post_init__(self):
         for name in ("duration", "timestep", "control_period", "force_limit"):
@@ -129,6 +133,14 @@ def _cases(config: PaperConfig) -> list[tuple[str, str, float, str]]:
     return cases
 
 
+def _plant_base(config: PaperConfig) -> Structure:
+    """The simulated building before perturbation: the paper's frame or a hysteretic variant
+    (:data:`dobc_mj.model.structure.BUILDINGS`); controllers keep the paper's linear frame as their model."""
+    from dobc_mj.model.structure import building
+
+    return building(config.building)
+
+
 # ------------------------------------------------------------------------------------------- simulations
 # Every simulation of the job is a small picklable task run by an executor (dobc_mj.evaluation.executors):
 # the cases' uncontrolled and controlled episodes one by one, the robustness map's extra plants (same
@@ -159,7 +171,8 @@ class _Episode:
     def run(self) -> SimResult:
         cfg = self.config
         nominal, motion, exo = _inputs(cfg.record, cfg.duration, tuple(cfg.xi0))
-        plant = nominal if self.factor == 0 else nominal.perturbed(self.factor, self.reading)
+        base = _plant_base(cfg)
+        plant = base if self.factor == 0 else base.perturbed(self.factor, self.reading)
         sim = ShearFrameSim(plant, timestep=cfg.timestep, force_limit=cfg.force_limit)
         if not self.controlled:
             return sim.run_record(motion, exosystem=exo)
@@ -192,7 +205,8 @@ class _MapChunk:
     def run(self) -> list[dict]:
         cfg = self.config
         nominal, motion, exo = _inputs(cfg.record, cfg.duration, tuple(cfg.xi0))
-        plants = [nominal.perturbed(f, r) for f, r in self.plants]
+        base = _plant_base(cfg)
+        plants = [base.perturbed(f, r) for f, r in self.plants]
         _, ground = ShearFrameSim(nominal, timestep=cfg.timestep).ground_on_grid(motion)
         res = run_batch(plants, ground, _controller(cfg, nominal), exosystem=exo,
                            control_period=cfg.control_period, timestep=cfg.timestep, force_limit=cfg.force_limit,
@@ -245,7 +259,8 @@ def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[
         if own:
             ex.close()
     runs = dict(zip(((e.factor, e.reading, e.controlled) for e in episodes), results[len(chunks):]))
-    out = [PaperCase(key, label, f, r, nominal if f == 0 else nominal.perturbed(f, r), runs[(f, r, False)],
+    base = _plant_base(config)
+    out = [PaperCase(key, label, f, r, base if f == 0 else base.perturbed(f, r), runs[(f, r, False)],
                      runs[(f, r, True)]) for key, label, f, r in specs]  # fmt: skip
     extra = [row for rows in results[: len(chunks)] for row in rows]
     return out, motion, design, extra
@@ -398,23 +413,29 @@ def _claims(cases: list[PaperCase], rows: dict, th2: dict, obs: dict, chat: floa
         claim="DOBC+TSMC attenuates the seismic vibration very well (Fig. 1)",
         criterion=f"peak and RMS |d| of storeys 1 and 4 reduced by ≥ {thr['attenuation_percent']:.0f} %",
         measured=meas, verdict=_verdict(_attenuated(nom))))
-    entry = th2["entry_time_s_region"]
-    entry_d = th2["entry_time_state_region"]
-    if th2["Delta"] >= th2["max_s_norm"]:
-        verdict = "holds only vacuously"
-        why = " — Δ exceeds ‖s‖ everywhere, so the region says nothing about 2.12 s"
+    if not th2:  # the nominal controlled run diverged: Theorem 2 has no trajectory to be checked on
+        claims.append(dict(
+            claim="The trajectory converges into the region of Theorem 2 in 2.12 s (Fig. 1, 4b)",
+            criterion="‖s‖ ≤ Δ of (16) from t ≤ 2.12 s to the end",
+            measured=f"the nominal run {nom['divergence']}", verdict="does not hold"))
     else:
-        verdict = "holds" if entry is not None and entry <= thr["convergence_time_s"] else "does not hold"
-        why = ""
-    inst = th2["entry_time_instantaneous"]
-    claims.append(dict(
-        claim="The trajectory converges into the region of Theorem 2 in 2.12 s (Fig. 1, 4b)",
-        criterion="‖s‖ ≤ Δ of (16), ‖ω1‖ = sup|ẍg|, from t ≤ 2.12 s to the end (and the state region (15))",
-        measured=(f"Δ = {th2['Delta']:.3g} m (Δ1 = {th2['Delta1']:.3g}, Δ2 = {th2['Delta2']:.3g}), region (15): "
-                  f"|d_i| ≤ {th2['region_d_m'][0]:.3g} m; max ‖s‖ = {th2['max_s_norm']:.3g} m at "
-                  f"{th2['t_max_s_norm']:.2f} s; ‖s‖ ≤ Δ from {_fmt_t(entry)}, state region from {_fmt_t(entry_d)}"
-                  f"{why}. With the instantaneous ‖ω1(t)‖ instead, ‖s(t)‖ ≤ Δ(t) from {_fmt_t(inst)}"),
-        verdict=verdict))
+        entry = th2["entry_time_s_region"]
+        entry_d = th2["entry_time_state_region"]
+        if th2["Delta"] >= th2["max_s_norm"]:
+            verdict = "holds only vacuously"
+            why = " — Δ exceeds ‖s‖ everywhere, so the region says nothing about 2.12 s"
+        else:
+            verdict = "holds" if entry is not None and entry <= thr["convergence_time_s"] else "does not hold"
+            why = ""
+        inst = th2["entry_time_instantaneous"]
+        claims.append(dict(
+            claim="The trajectory converges into the region of Theorem 2 in 2.12 s (Fig. 1, 4b)",
+            criterion="‖s‖ ≤ Δ of (16), ‖ω1‖ = sup|ẍg|, from t ≤ 2.12 s to the end (and the state region (15))",
+            measured=(f"Δ = {th2['Delta']:.3g} m (Δ1 = {th2['Delta1']:.3g}, Δ2 = {th2['Delta2']:.3g}), region (15): "
+                      f"|d_i| ≤ {th2['region_d_m'][0]:.3g} m; max ‖s‖ = {th2['max_s_norm']:.3g} m at "
+                      f"{th2['t_max_s_norm']:.2f} s; ‖s‖ ≤ Δ from {_fmt_t(entry)}, state region from {_fmt_t(entry_d)}"
+                      f"{why}. With the instantaneous ‖ω1(t)‖ instead, ‖s(t)‖ ≤ Δ(t) from {_fmt_t(inst)}"),
+            verdict=verdict))
     for f in sorted({c.factor for c in cases if c.factor != 0}):
         sub = [c for c in cases if c.factor == f]
         parts = []
@@ -529,18 +550,36 @@ def _report(summary: dict, figures: dict[str, str]) -> str:
                              else f"stable, peak d4 {100 * r['peak_d4_m']:.2f} cm")
             lines.append(f"| {f:+.0%} | " + " | ".join(cells) + " |")
         lines.append("")
+    th = summary["theorem2"]
+    if not th:  # the nominal controlled run diverged
+        lines += ["## Theorem 2 on the nominal run", "", "* Not evaluated: the nominal controlled run diverged.", ""]
+    else:
+        lines += [
+            "## Theorem 2 on the nominal run",
+            "",
+            f"* ‖ω1‖ taken as sup |ẍg| = {summary['theorem2']['omega1_sup_mps2']:.3f} m/s², λ = {summary['theorem2']['lam']:.3g}.",
+            f"* Δ1 = {summary['theorem2']['Delta1']:.4g}, Δ2 = {summary['theorem2']['Delta2']:.4g}, Δ = {summary['theorem2']['Delta']:.4g} (16).",
+            f"* Region (15): |d_i| ≤ {', '.join(f'{x:.3g}' for x in summary['theorem2']['region_d_m'])} m, "
+            f"|ḋ_i| ≤ {', '.join(f'{x:.3g}' for x in summary['theorem2']['region_d_dot_mps'])} m/s.",
+            f"* ‖s‖ ≤ Δ from {_fmt_t(summary['theorem2']['entry_time_s_region'])}; state region from "
+            f"{_fmt_t(summary['theorem2']['entry_time_state_region'])}.",
+            f"* Settling-time bound (17) evaluated at the peak of ‖s‖: {_fmt_T(summary['theorem2']['T_bound_at_peak_s'])}; "
+            f"applicable on {100 * summary['theorem2']['T_bound_finite_fraction']:.1f} % of the samples.",
+            "",
+        ]
+    if "hysteresis" in summary:
+        lines += ["## Hysteretic storeys: ductility demand and J7–J10", "",
+                  "μ_i = max |δ_i| / δ_y,i (uncontrolled → controlled); J7–J10 of the nonlinear benchmark (Ohtori et "
+                  "al. 2004) with the storeys as the plastic connections. Loops: `hysteresis_loops.png`.", "",
+                  "| run | peak μ per storey | plastic storeys | J7 | J8 | J9 | J10 |", "| --- | --- | --- | --- | --- | --- | --- |"]
+        for key, h in summary["hysteresis"].items():
+            mu_u = ", ".join(f"{x:.2f}" for x in h["uncontrolled_peak_ductility"])
+            mu_c = ", ".join(f"{x:.3g}" for x in h.get("controlled_peak_ductility", []))
+            J = " | ".join(f"{h.get(k, float('nan')):.3g}" for k in ("J7", "J8", "J9", "J10"))
+            lines.append(f"| {summary['cases'][key]['label']} | {mu_u} → {mu_c} | {h['uncontrolled_plastic_storeys']} → "
+                         f"{h.get('controlled_plastic_storeys', '—')} | {J} |")
+        lines.append("")
     lines += [
-        "## Theorem 2 on the nominal run",
-        "",
-        f"* ‖ω1‖ taken as sup |ẍg| = {summary['theorem2']['omega1_sup_mps2']:.3f} m/s², λ = {summary['theorem2']['lam']:.3g}.",
-        f"* Δ1 = {summary['theorem2']['Delta1']:.4g}, Δ2 = {summary['theorem2']['Delta2']:.4g}, Δ = {summary['theorem2']['Delta']:.4g} (16).",
-        f"* Region (15): |d_i| ≤ {', '.join(f'{x:.3g}' for x in summary['theorem2']['region_d_m'])} m, "
-        f"|ḋ_i| ≤ {', '.join(f'{x:.3g}' for x in summary['theorem2']['region_d_dot_mps'])} m/s.",
-        f"* ‖s‖ ≤ Δ from {_fmt_t(summary['theorem2']['entry_time_s_region'])}; state region from "
-        f"{_fmt_t(summary['theorem2']['entry_time_state_region'])}.",
-        f"* Settling-time bound (17) evaluated at the peak of ‖s‖: {_fmt_T(summary['theorem2']['T_bound_at_peak_s'])}; "
-        f"applicable on {100 * summary['theorem2']['T_bound_finite_fraction']:.1f} % of the samples.",
-        "",
         "## Metrics per run",
         "",
         "Peaks over the record; reductions against the uncontrolled run of the same plant; U as a fraction of the storey weight m_i g.",
@@ -644,6 +683,8 @@ def _run(config: PaperConfig, folder: Path, replay_folder, progress: bool, execu
         "versions": library_versions(),
         "command": " ".join(sys.argv),
     }
+    if nom.plant.hysteresis is not None:  # a yielding building: ductility and J7–J10 of every case
+        summary["hysteresis"] = _hysteresis_summary(cases)
     summary["wall_time_s"] = time.perf_counter() - start
     _write_outputs(summary, folder, cases, th2, config, motion, replay_folder, executor)
     return summary
@@ -667,6 +708,11 @@ def _write_outputs(summary: dict, folder: Path, cases, th2: dict, config: PaperC
         try:
             drawn = paper_figures(cases, th2, config.factors, note=_figure_note(config, motion),
                                   force_limit=config.force_limit)  # fmt: skip
+            nom = next(c for c in cases if c.key == "nominal")
+            if nom.plant.hysteresis is not None:
+                drawn["hysteresis_loops.png"] = hysteresis_loops_figure(
+                    {"uncontrolled": nom.uncontrolled, "DOBC+TSMC": nom.controlled}, nom.plant,
+                    title=f"{nom.plant.name}: storey force vs drift (nominal case)")
             # Drawing and encoding is the figures' cost: the simulations' workers do it, one figure each.
             executor.map(save_figure_task, [(fig, tmp / name) for name, fig in drawn.items()], desc="figures",
                          unit="figure", progress=False)  # fmt: skip
@@ -688,6 +734,25 @@ def _figure_note(config: PaperConfig, motion) -> str:
     return (f"{motion.name}, PGA {motion.pga_g:.3f} g, {motion.duration:.2f} s · ω0 = V ξ (the paper's W, V), "
             f"ξ(0) = ({xi0}) · observer {config.observer} · RK4, h = {config.timestep * 1e3:g} ms, control "
             f"{config.control_period * 1e3:g} ms · force limit {_fmt_force(config.force_limit)} · design: nominal model")
+
+
+def _hysteresis_summary(cases: list[PaperCase]) -> dict:
+    """Per case: peak ductility demand per storey (uncontrolled, controlled), storeys that yielded, J7–J10."""
+    from dobc_mj.evaluation.metrics import hysteretic_criteria, hysteretic_response
+
+    out = {}
+    for c in cases:
+        u = hysteretic_response(c.uncontrolled, c.plant)
+        row = {"uncontrolled_peak_ductility": u.peak_ductility.tolist(), "uncontrolled_plastic_storeys": u.plastic_storeys}
+        if not c.uncontrolled.diverged:
+            r = hysteretic_response(c.controlled, c.plant)
+            row |= {"controlled_peak_ductility": r.peak_ductility.tolist(), "controlled_plastic_storeys": r.plastic_storeys}
+            try:
+                row |= hysteretic_criteria(r, u, c.plant).as_dict()
+            except ValueError as exc:
+                row["criteria_error"] = str(exc)
+        out[c.key] = row
+    return out
 
 
 def _replays(cases: list[PaperCase], folder: Path) -> list[str]:

@@ -367,7 +367,7 @@ class ShearFrameSim:
         self._T = devices.command_map(n) if mapped else None
         self._S = devices.force_map(n) if mapped else None
         self.model = mujoco.MjModel.from_xml_string(self.xml)
-        if structure.hysteresis is not None:  # Bouc–Wen storeys: MuJoCo integrates z through mjcb_act_dyn
+        if structure.hysteresis is not None:  # hysteretic storeys: MuJoCo runs their compiled callbacks
             from dobc_mj.physics.hysteresis import install_for
 
             install_for(structure)

@@ -176,7 +176,8 @@ def paper_figures(cases, th2: dict, factors, *, note: str | None = None,
     for i in range(s.shape[1]):
         _series(ax, res.t, s[:, i], lw=0.8, label=f"s{i + 1}")
     _series(ax, res.t, np.linalg.norm(s, axis=1), color="k", lw=1, label="‖s‖")
-    ax.axhline(th2["Delta"], color="k", ls=":", lw=1, label=f"Δ = {th2['Delta']:.3g}")
+    if "Delta" in th2:  # absent when the nominal controlled run diverged
+        ax.axhline(th2["Delta"], color="k", ls=":", lw=1, label=f"Δ = {th2['Delta']:.3g}")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("s (m)")
     ax.set_title(r"(b) sliding variables $s = d + \beta\,\mathrm{sig}(\dot d)^\gamma$ (12)", fontsize=9)
@@ -189,6 +190,10 @@ def paper_figures(cases, th2: dict, factors, *, note: str | None = None,
         ax.plot(*_thin(nom.uncontrolled.d[:, i] * 100, nom.uncontrolled.d_dot[:, i]), color="0.7", lw=0.5,
                 label="uncontrolled", rasterized=True)
         ax.plot(*_thin(res.d[:, i] * 100, res.d_dot[:, i]), color="C3", lw=0.7, label="DOBC+TSMC", rasterized=True)
+        if "region_d_m" not in th2:  # the nominal controlled run diverged: no Theorem 2 region
+            ax.set_xlabel(f"d{i + 1} (cm)")
+            ax.set_title(f"storey {i + 1}: phase-plane trajectory", fontsize=9)
+            continue
         dm, vm = th2["region_d_m"][i] * 100, th2["region_d_dot_mps"][i]
         ax.add_patch(Rectangle((-dm, -vm), 2 * dm, 2 * vm, fill=False, ls=":", lw=1, label="region (15)"))
         xl = 1.2 * np.max(np.abs(nom.uncontrolled.d[:, i])) * 100
@@ -399,12 +404,21 @@ def hysteresis_loops_figure(runs: dict, structure, *, title: str = "") -> Figure
     n = structure.n
     fig, axes = _subplots(1, n, figsize=(3.3 * n, 3.3), squeeze=False, constrained_layout=True)
     dy = structure.yield_drift()
+    lim = np.zeros((n, 2))  # axis half-ranges from the runs that did not diverge (a run-away would hide the loops)
     for j, (label, run) in enumerate(runs.items()):
         V = storey_forces(run, structure)
+        x = np.asarray(run.drift)
+        diverged = getattr(run, "divergence", None) is not None
         for i in range(n):
-            axes[0][i].plot(np.asarray(run.drift)[:, i] * 1e3, V[:, i] / 1e6, lw=0.7, color=f"C{j}", label=label)
+            axes[0][i].plot(x[:, i] * 1e3, V[:, i] / 1e6, lw=0.7, color=f"C{j}",
+                            label=label + (" (diverged)" if diverged else ""))
+            if not diverged:
+                lim[i] = np.maximum(lim[i], [np.max(np.abs(x[:, i])) * 1e3, np.max(np.abs(V[:, i])) / 1e6])
     for i in range(n):
         ax = axes[0][i]
+        if np.all(lim[i] > 0):
+            ax.set_xlim(-1.3 * lim[i, 0], 1.3 * lim[i, 0])
+            ax.set_ylim(-1.3 * lim[i, 1], 1.3 * lim[i, 1])
         if np.isfinite(dy[i]):
             for sgn in (-1, 1):
                 ax.axvline(sgn * dy[i] * 1e3, color="0.5", lw=0.6, ls=":")
