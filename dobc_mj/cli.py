@@ -23,7 +23,7 @@ from dobc_mj.control.observer_design import (
     design_observer_gain,
     paper_observer_design,
 )
-from dobc_mj.control.registry import controller_names, make_controller
+from dobc_mj.control.registry import controller_names, family_names, is_controller_name, make_controller
 from dobc_mj.evaluation.compare import (
     DEFAULT_OUTPUT,
     DEFAULT_PERTURBATIONS,
@@ -37,6 +37,7 @@ from dobc_mj.evaluation.compare import (
     summarize,
     write_outputs,
 )
+from dobc_mj.evaluation.episode import DEFAULT_SPEC
 from dobc_mj.jobs.paper import PaperConfig, run_paper
 from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
 from dobc_mj.model.ground_motion import list_records, load_record
@@ -218,7 +219,7 @@ def _cmd_compare(args) -> int:
     rows = run_suite(ctrls, _csv_list(args.records, "records"), scales, perts, duration=args.duration,
                      workers=args.workers, progress=not args.no_progress, disturbance=not args.no_disturbance,
                      timestep=args.timestep, control_period=args.control_period,
-                     force_limit=args.force_limit)  # fmt: skip
+                     force_limit=args.force_limit, force_ratio=_force_ratio(args.force_ratio))  # fmt: skip
     elapsed = time.perf_counter() - start
     paths = write_outputs(rows, args.output, figure=save_compare_figure)
     print(format_table(rows))
@@ -237,6 +238,15 @@ def _cmd_compare(args) -> int:
     return 1 if errors else 0
 
 
+def _force_ratio(text: str):
+    if text.strip().lower() == "none":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"--force-ratio must be a number or 'none', got {text!r}") from None
+
+
 def add_compare_parser(subparsers):
     """Register the ``compare`` sub-command on an ``argparse`` sub-parsers object."""
     names = controller_names()
@@ -248,8 +258,9 @@ def add_compare_parser(subparsers):
         "Controllers always keep the nominal building; the plant is perturbed. Diverged runs get J = inf "
         "and are counted per controller.",
     )
+    fams = "".join(f", {f}:PATH" for f in family_names())
     p.add_argument("--controllers", default="all", metavar="LIST",
-                   help=f"comma list of {', '.join(names)} (default all)")
+                   help=f"comma list of {', '.join(names)}{fams} (default all)")
     p.add_argument("--records", default=",".join(DEFAULT_RECORDS), metavar="LIST",
                    help=f"comma list of record names or files (default {','.join(DEFAULT_RECORDS)})")
     p.add_argument("--scales", default="1.0", metavar="LIST",
@@ -263,8 +274,13 @@ def add_compare_parser(subparsers):
     p.add_argument("--workers", type=int, default=os.cpu_count(), help="worker processes (default: CPU count)")
     p.add_argument("--no-disturbance", action="store_true", help="do not apply the exogenous disturbance ω0")
     p.add_argument("--timestep", type=float, default=1e-3, help="physics step, s (default 0.001)")
-    p.add_argument("--control-period", type=float, default=None, help="control period, s (default: the physics step)")
-    p.add_argument("--force-limit", type=float, default=None, help="actuator saturation, N (default none)")
+    p.add_argument("--control-period", type=float, default=DEFAULT_SPEC.control_period,
+                   help=f"control period, s (default {DEFAULT_SPEC.control_period:g}, the env's)")
+    p.add_argument("--force-ratio", default=str(DEFAULT_SPEC.force_ratio), metavar="R|none",
+                   help=f"actuator capacity per storey, R × m_i g (default {DEFAULT_SPEC.force_ratio:g}, the env's; "
+                   "'none': unlimited)")
+    p.add_argument("--force-limit", type=float, default=None, help="actuator capacity of every storey, N "
+                   "(replaces --force-ratio)")
     p.add_argument("-o", "--output", default=DEFAULT_OUTPUT, help=f"output folder (default {DEFAULT_OUTPUT})")
     p.add_argument("--json", metavar="FILE", help="also write rows, summary and divergence counts as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -289,8 +305,9 @@ def add_replay_parser(subparsers):
         f"building (displacements ×{EXAGGERATION:g}), the storey responses, control forces, ω0 and its "
         "estimate, and the sliding variables, laid out ready to read. Open it with `rerun PATH`.",
     )
+    fams = "".join(f", {f}:PATH" for f in family_names())
     p.add_argument("--controller", default="dobc-tsmc", metavar="NAME",
-                   help=f"controller: {', '.join(names)} (default dobc-tsmc)")
+                   help=f"controller: {', '.join(names)}{fams} (default dobc-tsmc)")
     p.add_argument("--record", default="elcentro", metavar="NAME|PATH",
                    help="shipped record name or file (default elcentro)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
@@ -310,8 +327,9 @@ def add_replay_parser(subparsers):
 def _cmd_replay(args) -> int:
     name = (args.controller or "uncontrolled").strip()
     names = controller_names()
-    if name not in names:
-        raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(names)}")
+    if not is_controller_name(name):
+        fams = "".join(f", {f}:PATH" for f in family_names())
+        raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(names)}{fams}")
     motion = load_record(args.record)
     if args.duration is not None:
         motion = motion.truncated(args.duration)
@@ -343,6 +361,70 @@ def _cmd_replay(args) -> int:
 
 
 
+# ---------------------------------------------------------------------------------------------- train
+def add_train_parser(subparsers):
+    """Register the ``train`` sub-command (needs the optional 'rl' extra; imported only when it runs)."""
+    from dobc_mj.jobs.train import ALGORITHMS, DEFAULT_OUTPUT as TRAIN_OUTPUT, TrainConfig
+
+    d = TrainConfig()
+    p = subparsers.add_parser(
+        "train",
+        help="train an RL policy (SAC or PPO) on the env and score it with compare on held-out records",
+        description="Trains on a seeded distribution of training episodes (synthetic Kanai-Tajimi motions by "
+        "default, random scale and plant perturbation, the env's normalised observation and drift-led reward), "
+        "exports the policy as a numpy weights file (policy.npz: use it as --controllers policy:PATH), then scores "
+        "it next to the baselines on held-out records with compare's machinery, at the same actuator capacity. "
+        "Needs: pip install '.[rl]'. See docs/rl.md.",
+    )
+    p.add_argument("--algorithm", choices=ALGORITHMS, default=d.algorithm, help=f"default {d.algorithm}")
+    p.add_argument("--steps", type=int, default=d.steps, help=f"training env steps (default {d.steps})")
+    p.add_argument("--seed", type=int, default=d.seed, help=f"seed (default {d.seed})")
+    p.add_argument("--synthetic", type=int, default=d.synthetic,
+                   help=f"synthetic training motions (default {d.synthetic})")
+    p.add_argument("--train-records", default="", metavar="LIST", help="comma list of real training records (default none)")
+    p.add_argument("--eval-records", default=",".join(d.eval_records), metavar="LIST",
+                   help=f"held-out records (default {','.join(d.eval_records)})")
+    p.add_argument("--eval-duration", type=float, default=None, metavar="S", help="cut the evaluation records to S s")
+    p.add_argument("--baselines", default=",".join(d.baselines), metavar="LIST",
+                   help=f"controllers scored next to the policy (default {','.join(d.baselines)})")
+    p.add_argument("--window", type=float, default=d.window, help=f"training episode length, s (default {d.window:g})")
+    p.add_argument("--n-envs", type=int, default=d.n_envs, help=f"training envs (default {d.n_envs})")
+    p.add_argument("--net", default=",".join(map(str, d.net)), metavar="LIST",
+                   help=f"hidden layer sizes (default {','.join(map(str, d.net))})")
+    p.add_argument("--normalize", action="store_true", help="VecNormalize the observations (baked into the file)")
+    p.add_argument("--workers", type=int, default=os.cpu_count(), help="evaluation worker processes")
+    p.add_argument("--no-eval", action="store_true", help="train and export only")
+    p.add_argument("-o", "--output", default=TRAIN_OUTPUT, help=f"output folder (default {TRAIN_OUTPUT})")
+    p.set_defaults(func=_cmd_train)
+
+
+def _cmd_train(args) -> int:
+    from dobc_mj.jobs.train import TrainConfig, require_rl, train
+
+    require_rl()
+    try:
+        net = tuple(int(x) for x in _csv_list(args.net, "net"))
+    except ValueError as exc:
+        raise ValueError(f"--net must be a comma list of layer sizes, got {args.net!r}") from exc
+    config = TrainConfig(
+        algorithm=args.algorithm, steps=args.steps, seed=args.seed, synthetic=args.synthetic,
+        train_records=tuple(s.strip() for s in args.train_records.split(",") if s.strip()),
+        eval_records=tuple(_csv_list(args.eval_records, "eval-records")), eval_duration=args.eval_duration,
+        baselines=tuple(_csv_list(args.baselines, "baselines")), window=args.window, n_envs=args.n_envs, net=net,
+        normalize=args.normalize,
+    )  # fmt: skip
+    command = "dobc-mj " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith(("dobc-mj", "cli.py")) else None
+    result = train(config, args.output, workers=args.workers, progress=sys.stderr.isatty(), command=command,
+                   evaluate=not args.no_eval)  # fmt: skip
+    print(f"trained {config.algorithm} for {config.steps} steps in {result['train_s']:.0f} s "
+          f"({result['steps_per_s']:.0f} steps/s, env + update)")  # fmt: skip
+    if "table" in result:
+        print(result["table"])
+    for kind, path in result["files"].items():
+        print(f"wrote {path}  ({kind})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dobc-mj",
@@ -367,7 +449,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     p.set_defaults(func=_cmd_validate)
 
-    for add in (add_paper_parser, add_design_observer_parser, add_compare_parser, add_replay_parser):
+    for add in (add_paper_parser, add_design_observer_parser, add_compare_parser, add_replay_parser, add_train_parser):
         add(sub)
     return parser
 

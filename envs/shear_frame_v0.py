@@ -19,8 +19,9 @@ import numpy as np
 from gymnasium import spaces
 
 from dobc_mj.control.base import Controller
+from dobc_mj.evaluation.episode import DEFAULT_SPEC, EpisodeDistribution, EpisodeSpec, load_motion
 from dobc_mj.model.disturbance import Exosystem, paper_exosystem
-from dobc_mj.model.ground_motion import DEFAULT_RECORD, G, GroundMotion, load_record
+from dobc_mj.model.ground_motion import DEFAULT_RECORD, GroundMotion
 from dobc_mj.physics.mjcf import scene_xml
 from dobc_mj.physics.simulation import DEFAULT_TIMESTEP, ShearFrameSim
 from dobc_mj.model.structure import Structure, paper_building
@@ -33,25 +34,40 @@ __all__ = [
     "DEFAULT_DRIFT_RATIO_REF",
     "DEFAULT_ACC_REF",
     "RESET_OPTIONS",
+    "REWARD_PRESETS",
+    "OBSERVATIONS",
 ]
 
-#: Default control period, s (200 Hz; 5 physics steps of 1 ms). The shortest modal period of the paper's
-#: building is 0.194 s, i.e. ~39 samples per period; the zero-order hold costs ω·dt/2 ≈ 4.6° at 32 rad/s.
-DEFAULT_CONTROL_PERIOD = 5e-3
-#: Default actuator force limit per storey as a fraction of that storey's weight m_i·g (nominal masses).
-#: Half the weight holds a storey rigid against the ground's inertial load m_i·ẍg up to 0.5 g (El Centro:
-#: 0.319 g), which DOBC+TSMC needs: it cancels that load and the structure's own stiffness. The default LQR
-#: baseline peaks at 0.28 m_i g (storeys 3–4, El Centro), so it is never clipped by this limit.
-DEFAULT_FORCE_RATIO = 0.5
+#: Default control period, s (200 Hz; 5 physics steps of 1 ms): :data:`dobc_mj.evaluation.episode.DEFAULT_SPEC`,
+#: shared with ``dobc-mj compare``. The shortest modal period of the paper's building is 0.194 s, i.e. ~39
+#: samples per period; the zero-order hold costs ω·dt/2 ≈ 4.6° at 32 rad/s.
+DEFAULT_CONTROL_PERIOD = DEFAULT_SPEC.control_period
+#: Default actuator force limit per storey as a fraction of that storey's weight m_i·g (nominal masses), the
+#: episode spec's ``force_ratio``. Half the weight holds a storey rigid against the ground's inertial load
+#: m_i·ẍg up to 0.5 g (El Centro: 0.319 g), which DOBC+TSMC needs: it cancels that load and the structure's
+#: own stiffness. The default LQR baseline peaks at 0.28 m_i g (storeys 3–4, El Centro), never clipped.
+DEFAULT_FORCE_RATIO = DEFAULT_SPEC.force_ratio
 #: Drift-ratio scale of the reward, (d_i − d_{i−1}) / h_i (0.5 %, a usual serviceability limit).
 DEFAULT_DRIFT_RATIO_REF = 0.005
 #: Absolute-acceleration scale of the reward, m/s² (≈ 0.1 g).
 DEFAULT_ACC_REF = 1.0
 #: Keys accepted by ``reset(options=...)``; each overrides the constructor default for that episode only.
+#: ``spec`` (an EpisodeSpec) and ``distribution`` (a dict of :class:`EpisodeDistribution` fields, drawn
+#: from ``self.np_random``) set the episode; the other keys then override single fields of it.
 RESET_OPTIONS = (
     "record", "scale", "duration", "tail", "perturbation", "perturbation_which", "disturbance", "xi0",
-    "d0", "d_dot0",
+    "d0", "d_dot0", "spec", "distribution",
 )  # fmt: skip
+#: Reward weights (drift_weight, acc_weight, ctrl_weight) by preset name. ``"drift"`` leads with the drift
+#: (the J1/J4 terms) for learning: uncontrolled under El Centro its acceleration term is ~6 % of the penalty
+#: instead of 86 %, and a policy is not paid for trading drift against acceleration.
+REWARD_PRESETS = {"default": (1.0, 1.0, 0.1), "drift": (1.0, 0.01, 0.01)}
+#: Observation units: ``"si"`` (m, m/s, m/s²) or ``"normalised"`` (d_i / (drift_ratio_ref · H_i),
+#: ḋ_i / (ω_1 · drift_ratio_ref · H_i), accelerations / acc_ref; H_i the height of storey i above the ground,
+#: ω_1 the first natural circular frequency of the nominal structure).
+OBSERVATIONS = ("si", "normalised")
+#: Observation bounds in SI: |d| ≤ 10 × the divergence limit, |ḋ| ≤ 1e4 m/s, |accelerations| ≤ 1e5 m/s².
+_VEL_BOUND, _ACC_BOUND = 1e4, 1e5
 
 _CACHE_SIZE = 16  # ground-motion arrays kept per env
 
@@ -186,21 +202,25 @@ class ShearFrameEnv(gymnasium.Env):
         structure: Structure | None = None,
         *,
         record: str | os.PathLike | GroundMotion = DEFAULT_RECORD,
-        scale: float = 1.0,
-        duration: float | None = None,
-        tail: float = 0.0,
+        scale: float = DEFAULT_SPEC.scale,
+        duration: float | None = DEFAULT_SPEC.duration,
+        tail: float = DEFAULT_SPEC.tail,
         control_period: float = DEFAULT_CONTROL_PERIOD,
         timestep: float = DEFAULT_TIMESTEP,
         force_limit=None,
-        perturbation: float = 0.0,
-        perturbation_which: str = "MCK",
-        disturbance: bool | Exosystem = False,
+        perturbation: float = DEFAULT_SPEC.perturbation,
+        perturbation_which: str = DEFAULT_SPEC.which,
+        disturbance: bool | Exosystem = DEFAULT_SPEC.disturbance,
         xi0=None,
+        spec: EpisodeSpec | None = None,
+        distribution: dict | EpisodeDistribution | None = None,
         divergence_limit: float | None = None,
+        observation: str = "si",
         obs_ground_acc: bool = False,
         obs_acc_abs: bool = False,
         obs_noise_std=0.0,
         obs_delay: int = 0,
+        reward_preset: str | None = None,
         drift_weight: float = 1.0,
         acc_weight: float = 1.0,
         ctrl_weight: float = 0.1,
@@ -216,7 +236,17 @@ class ShearFrameEnv(gymnasium.Env):
         if not isinstance(self.structure, Structure):
             raise ValueError(f"structure must be a dobc_mj Structure, got {type(self.structure).__name__}")
         self.n = n = self.structure.n
-        masses = np.diag(self.structure.M)
+        if spec is not None:  # the episode spec replaces every episode argument
+            if not isinstance(spec, EpisodeSpec):
+                raise ValueError(f"spec must be an EpisodeSpec, got {type(spec).__name__}")
+            record, scale, duration, tail = spec.record, spec.scale, spec.duration, spec.tail
+            control_period, timestep = spec.control_period, spec.timestep
+            perturbation, perturbation_which = spec.perturbation, spec.which
+            disturbance, xi0 = spec.disturbance, spec.xi0
+            force_limit = spec.force_limits(self.structure)
+            if force_limit is None:
+                raise ValueError("the env needs a finite actuator capacity (actions are fractions of it): "
+                                 "give the spec a force_ratio or a force_limit")  # fmt: skip
 
         self.timestep = _positive("timestep", timestep)
         self.control_period = _positive("control_period", control_period)
@@ -226,7 +256,7 @@ class ShearFrameEnv(gymnasium.Env):
                 f"control_period {control_period} s must be a whole multiple of the physics timestep {timestep} s"
             )
         if force_limit is None:
-            F = DEFAULT_FORCE_RATIO * masses * G
+            F = DEFAULT_SPEC.force_limits(self.structure)
         else:
             F = np.array(np.broadcast_to(np.asarray(force_limit, float), (n,)))
             if not np.all(np.isfinite(F)) or np.any(F <= 0):
@@ -247,10 +277,16 @@ class ShearFrameEnv(gymnasium.Env):
             "d0": None,
             "d_dot0": None,
         }
+        self.distribution = None if distribution is None else EpisodeDistribution.from_options(
+            distribution, self._base_spec())  # fmt: skip
+        self.episode_spec: EpisodeSpec | None = None
 
         self.obs_ground_acc = bool(obs_ground_acc)
         self.obs_acc_abs = bool(obs_acc_abs)
         self.obs_dim = 2 * n + int(self.obs_ground_acc) + n * int(self.obs_acc_abs)
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {', '.join(OBSERVATIONS)}, got {observation!r}")
+        self.observation = observation
         std = np.array(obs_noise_std, dtype=float)
         if std.ndim == 0:
             std = np.full(self.obs_dim, float(std))
@@ -265,14 +301,23 @@ class ShearFrameEnv(gymnasium.Env):
             raise ValueError(f"obs_delay must be an integer number of control periods >= 0, got {obs_delay!r}")
         self.obs_delay = int(obs_delay)
 
+        if reward_preset is not None:  # the preset replaces the three weights
+            if reward_preset not in REWARD_PRESETS:
+                raise ValueError(f"reward_preset must be one of {', '.join(REWARD_PRESETS)}, got {reward_preset!r}")
+            drift_weight, acc_weight, ctrl_weight = REWARD_PRESETS[reward_preset]
+        self.reward_preset = reward_preset
         self.drift_weight = _nonnegative("drift_weight", drift_weight)
         self.acc_weight = _nonnegative("acc_weight", acc_weight)
         self.ctrl_weight = _nonnegative("ctrl_weight", ctrl_weight)
-        self.drift_ref = _positive("drift_ratio_ref", drift_ratio_ref) * np.asarray(self.structure.heights, float)
+        self.drift_ref_ratio = _positive("drift_ratio_ref", drift_ratio_ref)
+        self.drift_ref = self.drift_ref_ratio * np.asarray(self.structure.heights, float)
         self.acc_ref = _positive("acc_ref", acc_ref)
 
-        self.action_space = spaces.Box(-1.0, 1.0, (n,), dtype=np.float64)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), dtype=np.float64)
+        self.obs_scale = self._obs_scale()
+        self.obs_scale.setflags(write=False)
+        self.action_space = spaces.Box(-1.0, 1.0, (n,), dtype=np.float32)
+        bound = self._obs_bound_si() / self.obs_scale
+        self.observation_space = spaces.Box(-bound, bound, (self.obs_dim,), dtype=np.float64)
 
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
@@ -290,7 +335,8 @@ class ShearFrameEnv(gymnasium.Env):
         self._kernel_F = np.array(self.force_limit, dtype=float)
         self._kernel_dref = np.array(self.drift_ref, dtype=float)
         self._kernel_par = np.array([self.drift_weight, self.acc_weight, self.ctrl_weight, self.acc_ref, 0.0, 0.0])
-        self._plain_obs = not (self.obs_ground_acc or self.obs_acc_abs or self.obs_delay or np.any(std > 0))
+        self._plain_obs = not (self.obs_ground_acc or self.obs_acc_abs or self.obs_delay or np.any(std > 0)
+                               or observation != "si")  # fmt: skip
         self._sims: dict[tuple, ShearFrameSim] = {}
         self._motions: collections.OrderedDict = collections.OrderedDict()
         self._renderer = None
@@ -305,7 +351,9 @@ class ShearFrameEnv(gymnasium.Env):
         unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; accepted: {', '.join(RESET_OPTIONS)}")
-        s = {**self._defaults, **options}
+        s = {**self._defaults, **self._spec_settings(options), **options}
+        s.pop("spec", None)
+        s.pop("distribution", None)
         s["scale"] = float(s["scale"])
         if not math.isfinite(s["scale"]):
             raise ValueError(f"scale must be finite, got {s['scale']!r}")
@@ -327,6 +375,69 @@ class ShearFrameEnv(gymnasium.Env):
                     raise ValueError(f"{key} must be {self.n} finite values (m or m/s), got {s[key]!r}")
                 s[key] = v
         return s
+
+    def _base_spec(self) -> EpisodeSpec:
+        """The constructor's episode as an :class:`EpisodeSpec` (a GroundMotion record is named by its name)."""
+        d = self._defaults
+        rec = d["record"]
+        F = self.force_limit
+        return EpisodeSpec(
+            record=rec.name if isinstance(rec, GroundMotion) else str(rec), scale=d["scale"],
+            perturbation=d["perturbation"], which=d["perturbation_which"],
+            disturbance=d["disturbance"] is not False and d["disturbance"] is not None,
+            xi0=None if d["xi0"] is None else tuple(np.ravel(d["xi0"])), control_period=self.control_period,
+            timestep=self.timestep, force_ratio=None, force_limit=tuple(float(f) for f in F),
+            duration=d["duration"], tail=d["tail"],
+        )  # fmt: skip
+
+    def _spec_settings(self, options: dict) -> dict:
+        """Episode fields of ``options["spec"]`` or of a draw of the distribution (options, then constructor)."""
+        spec = options.get("spec")
+        dist = options.get("distribution", self.distribution)
+        if spec is None and dist is None:
+            return {}
+        if spec is None:
+            spec = EpisodeDistribution.from_options(dist, self._base_spec()).draw(self.np_random)
+        if not isinstance(spec, EpisodeSpec):
+            raise ValueError(f"reset option spec must be an EpisodeSpec, got {type(spec).__name__}")
+        F = spec.force_limits(self.structure)
+        if abs(spec.control_period - self.control_period) > 1e-12 or abs(spec.timestep - self.timestep) > 1e-15:
+            raise ValueError(f"episode spec: control period {spec.control_period} s and timestep {spec.timestep} s "
+                             f"must equal the env's ({self.control_period} s, {self.timestep} s)")  # fmt: skip
+        if F is None or not np.allclose(F, self.force_limit, rtol=1e-12):
+            raise ValueError(f"episode spec: its force limits {F} N must equal the env's {self.force_limit} N")
+        return {"record": spec.record, "scale": spec.scale, "duration": spec.duration, "tail": spec.tail,
+                "perturbation": spec.perturbation, "perturbation_which": spec.which,
+                "disturbance": spec.disturbance, "xi0": spec.xi0}  # fmt: skip
+
+    def _spec_of(self, s: dict) -> EpisodeSpec | None:
+        """The :class:`EpisodeSpec` of resolved settings ``s``; None when it has no name-only form
+        (a GroundMotion object or a custom Exosystem), i.e. ``compare`` could not replay it."""
+        if not isinstance(s["record"], (str, os.PathLike)) or isinstance(s["disturbance"], Exosystem):
+            return None
+        return self._base_spec().replace(
+            record=str(s["record"]), scale=s["scale"], duration=s["duration"], tail=s["tail"],
+            perturbation=s["perturbation"], which=s["perturbation_which"], disturbance=bool(s["disturbance"]),
+            xi0=None if s["xi0"] is None else tuple(np.ravel(s["xi0"])))  # fmt: skip
+
+    def _obs_scale(self) -> np.ndarray:
+        """Physical unit of each observation channel (ones for ``observation="si"``), see :data:`OBSERVATIONS`."""
+        n = self.n
+        parts = [np.ones(n), np.ones(n)]
+        if self.observation == "normalised":
+            H = np.cumsum(np.asarray(self.structure.heights, float))
+            d_ref = self.drift_ref_ratio * H
+            w1 = float(np.sqrt(np.min(np.linalg.eigvals(np.linalg.solve(self.structure.M, self.structure.K)).real)))
+            parts = [d_ref, w1 * d_ref]
+        acc = 1.0 if self.observation == "si" else self.acc_ref
+        parts += [np.full(int(self.obs_ground_acc), acc), np.full(n * int(self.obs_acc_abs), acc)]
+        return np.concatenate(parts)
+
+    def _obs_bound_si(self) -> np.ndarray:
+        n = self.n
+        lim = float(np.sum(self.structure.heights)) if self.divergence_limit is None else self.divergence_limit
+        return np.concatenate([np.full(n, 10 * lim), np.full(n, _VEL_BOUND),
+                               np.full(self.obs_dim - 2 * n, _ACC_BOUND)])  # fmt: skip
 
     def _exosystem(self, disturbance, xi0) -> Exosystem | None:
         if disturbance is False or disturbance is None:
@@ -360,7 +471,7 @@ class ShearFrameEnv(gymnasium.Env):
         if hit is not None:
             self._motions.move_to_end(key)
             return hit
-        motion = rec if isinstance(rec, GroundMotion) else load_record(rec)
+        motion = rec if isinstance(rec, GroundMotion) else load_motion(rec)
         if s["scale"] != 1.0:
             motion = motion.scaled(s["scale"])
         if s["duration"] is not None:
@@ -393,6 +504,8 @@ class ShearFrameEnv(gymnasium.Env):
         z = self._measure(d, d_dot)
         if np.any(self.obs_noise_std > 0):
             z = z + self.np_random.normal(0.0, 1.0, self.obs_dim) * self.obs_noise_std
+        if self.observation != "si":
+            z = z / self.obs_scale
         if self.obs_delay == 0:
             return z
         self._buffer.append(z)
@@ -406,6 +519,7 @@ class ShearFrameEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         s = self._episode_settings(options or {})
+        self.episode_spec = self._spec_of(s)
         sim = self._sim_for(s["perturbation"], s["perturbation_which"])
         a, name = self._ground(sim, s)
         self.sim = sim

@@ -138,7 +138,8 @@ def test_cli_serial_equals_parallel(parallel_rows, tmp_path, capsys):
 def test_divergence_is_reported_not_raised(tmp_path):
     """El Centro × 100 drives the uncontrolled roof past the divergence limit (the building's 12 m height)."""
     rows = run_suite(["uncontrolled", "lqr"], records=("elcentro",), scales=(100.0,), perturbations=("nominal",),
-                     duration=6.0, workers=1, progress=False, disturbance=False)  # fmt: skip
+                     duration=6.0, workers=1, progress=False, disturbance=False,
+                     force_ratio=None)  # fmt: skip  (unlimited: LQR must stay bounded against 32 g)
     unc, lqr = rows
     assert unc["status"] == "diverged" and unc["diverged"] is True
     assert all(unc[k] == math.inf for k in CRITERIA)

@@ -190,7 +190,7 @@ def test_noise_statistics():
 
 
 def test_acceleration_channels():
-    env = ShearFrameEnv(duration=0.5, obs_ground_acc=True, obs_acc_abs=True)
+    env = ShearFrameEnv(duration=0.5, obs_ground_acc=True, obs_acc_abs=True, disturbance=False)  # ω0 changes per step
     motion = load_record("elcentro").truncated(0.5)
     action = np.full(4, 0.3)  # constant: the force held before t_k equals the one applied at t_k
     obs, _, infos, *_ = rollout(env, np.tile(action, (100, 1)))
@@ -206,7 +206,7 @@ def test_acceleration_channels():
 def test_uncontrolled_env_equals_run_record(paper):
     motion = load_record("elcentro").truncated(3.0)
     res = ShearFrameSim(paper).run_record(motion)  # stepped in C by mujoco.rollout
-    out = run_episode(gymnasium.make(ENV_ID, duration=3.0, control_period=1e-3), Uncontrolled(4))
+    out = run_episode(gymnasium.make(ENV_ID, duration=3.0, control_period=1e-3, disturbance=False), Uncontrolled(4))
     assert out["truncated"] and len(out["t"]) == len(res.t) == 3001
     assert np.max(np.abs(out["d"] - res.d)) < 1e-9
     assert np.max(np.abs(out["d_dot"] - res.d_dot)) < 1e-8
@@ -233,12 +233,12 @@ def test_lqr_through_the_env_reproduces_the_direct_simulation(paper):
     limit = DEFAULT_FORCE_RATIO * np.diag(paper.M) * G
     sim = ShearFrameSim(paper, force_limit=limit)
     res = sim.run_record(motion, controller=LQRController(paper), control_period=0.005)
-    out = run_episode(gymnasium.make(ENV_ID, duration=3.0), LQRController(paper), seed=0)
+    out = run_episode(gymnasium.make(ENV_ID, duration=3.0, disturbance=False), LQRController(paper), seed=0)
     assert out["truncated"] and out["divergence"] is None
     assert np.max(np.abs(out["d"] - res.d)) < 1e-9
     np.testing.assert_allclose(out["U"], res.U[:-1], rtol=1e-9, atol=1e-3)  # N, forces of ~1e6 N
     np.testing.assert_allclose(out["diagnostics"]["U"], res.diagnostics["U"][:-1], rtol=1e-9, atol=1e-3)
-    unc = run_episode(gymnasium.make(ENV_ID, duration=3.0), Uncontrolled(4))
+    unc = run_episode(gymnasium.make(ENV_ID, duration=3.0, disturbance=False), Uncontrolled(4))
     assert np.sum(out["reward"]) > np.sum(unc["reward"])  # the controller earns a better return
     assert np.abs(out["d"][:, 3]).max() < 0.6 * np.abs(unc["d"][:, 3]).max()
 

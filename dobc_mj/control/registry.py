@@ -11,6 +11,12 @@ registers the same way and is then accepted everywhere a name is::
     register_controller("skyhook", lambda structure, **options: Skyhook(structure))
     # dobc_mj.evaluation.compare.run_suite(["lqr", "skyhook"], ...), the env's helpers, ``dobc-mj replay``
 
+A *family* resolves names with a prefix, ``PREFIX:ARGUMENT``: the built-in ``policy`` family loads a trained
+policy file (``make_controller("policy:runs/sac/policy.npz")``, ``dobc-mj compare --controllers
+lqr,policy:PATH``). The name string is what travels to worker processes; the file is read in the worker::
+
+    register_controller_family("gains", lambda argument, structure, **options: MyLaw(structure, argument))
+
 A factory is called as ``factory(structure, **options)`` with the *nominal* structure the controller is
 designed on (never the perturbed plant). Options the built-ins understand: ``observer`` (``"paper"`` or
 ``"lmi"``) and ``gains`` (:class:`~dobc_mj.control.tsmc.TSMCGains`); a factory may ignore options it does
@@ -28,10 +34,14 @@ __all__ = [
     "OBSERVERS",
     "ControllerFactory",
     "controller_names",
+    "family_names",
+    "is_controller_name",
     "make_controller",
     "make_observer_design",
     "register_controller",
+    "register_controller_family",
     "registered_factories",
+    "registered_families",
     "unregister_controller",
 ]
 
@@ -43,6 +53,21 @@ ControllerFactory = Callable[..., Controller]
 
 _FACTORIES: dict[str, ControllerFactory] = {}
 _BUILTIN: set[str] = set()
+_FAMILIES: dict[str, Callable[..., Controller]] = {}
+_BUILTIN_FAMILIES: set[str] = set()
+
+
+def _split(name: str) -> tuple[str, str] | None:
+    """(prefix key, argument) of a family name ``PREFIX:ARGUMENT``, or None for a plain name."""
+    if not isinstance(name, str) or ":" not in name:
+        return None
+    prefix, _, argument = name.strip().partition(":")
+    key = prefix.strip().lower().replace("_", "-")
+    if key not in _FAMILIES:
+        return None
+    if not argument.strip():
+        raise ValueError(f"controller {name!r}: the {key} family needs an argument after '{key}:'")
+    return key, argument.strip()
 
 
 def _key(name: str) -> str:
@@ -70,6 +95,48 @@ def register_controller(name: str, factory: ControllerFactory, *, replace: bool 
     if key in _FACTORIES and not replace and factory is not _FACTORIES[key]:
         raise ValueError(f"controller {key!r} is already registered (pass replace=True to replace it)")
     _FACTORIES[key] = factory
+
+
+def register_controller_family(prefix: str, loader: Callable[..., Controller], *, replace: bool = False) -> None:
+    """Resolve every name ``PREFIX:ARGUMENT`` with ``loader(argument, structure, **options) -> Controller``.
+
+    Parameters
+    ----------
+    prefix : str
+        Case-insensitive, no ``:``.
+    loader : callable
+    replace : bool
+        Allow replacing an existing family (never a built-in one).
+    """
+    key = _key(prefix)
+    if ":" in key:
+        raise ValueError(f"a family prefix cannot contain ':', got {prefix!r}")
+    if not callable(loader):
+        raise TypeError(f"the loader of family {prefix!r} must be callable, got {type(loader).__name__}")
+    if key in _BUILTIN_FAMILIES and loader is not _FAMILIES.get(key):
+        raise ValueError(f"controller family {key!r} is built in and cannot be replaced")
+    if key in _FAMILIES and not replace and loader is not _FAMILIES[key]:
+        raise ValueError(f"controller family {key!r} is already registered (pass replace=True to replace it)")
+    _FAMILIES[key] = loader
+
+
+def family_names() -> tuple[str, ...]:
+    """Registered family prefixes (names ``PREFIX:ARGUMENT``)."""
+    return tuple(_FAMILIES)
+
+
+def registered_families(*, builtin: bool = False) -> dict[str, Callable[..., Controller]]:
+    """The family registrations (by default the user's only), e.g. to install them in worker processes."""
+    return {k: f for k, f in _FAMILIES.items() if builtin or k not in _BUILTIN_FAMILIES}
+
+
+def is_controller_name(name) -> bool:
+    """Whether ``name`` is a registered name or a ``PREFIX:ARGUMENT`` of a registered family."""
+    if not isinstance(name, str) or not name.strip():
+        return False
+    if _split(name) is not None:
+        return True
+    return _key(name) in _FACTORIES
 
 
 def unregister_controller(name: str) -> None:
@@ -108,16 +175,25 @@ def make_controller(name: str, structure: Structure | None = None, **options) ->
     Parameters
     ----------
     name : str
-        A registered name (:func:`controller_names`).
+        A registered name (:func:`controller_names`) or ``PREFIX:ARGUMENT`` of a family
+        (:func:`register_controller_family`; built in: ``policy:PATH``).
     structure : Structure, optional
         The nominal model the controller is designed on (never the perturbed plant).
     **options
         Passed to the factory (built-ins: ``observer="paper"|"lmi"``, ``gains=TSMCGains(...)``).
     """
+    family = _split(name)
+    if family is not None:
+        key, argument = family
+        ctrl = _FAMILIES[key](argument, structure or paper_building(), **options)
+        if not isinstance(ctrl, Controller):
+            raise TypeError(f"the loader of family {key!r} returned {type(ctrl).__name__}, not a Controller")
+        return ctrl
     key = _key(name)
     factory = _FACTORIES.get(key)
     if factory is None:
-        raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(_FACTORIES)}")
+        fams = "".join(f", {f}:..." for f in _FAMILIES)
+        raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(_FACTORIES)}{fams}")
     ctrl = factory(structure or paper_building(), **options)
     if not isinstance(ctrl, Controller):
         raise TypeError(f"the factory of controller {key!r} returned {type(ctrl).__name__}, not a Controller")
@@ -163,3 +239,38 @@ for _name, _factory in (("uncontrolled", _uncontrolled), ("lqr", _lqr), ("hinf",
                         ("dobc-tsmc", _dobc_tsmc), ("dobc-lqr", _dobc_lqr)):  # fmt: skip
     register_controller(_name, _factory)
     _BUILTIN.add(_name)
+
+
+def _policy_file(argument, structure, **_):
+    """``policy:PATH``: a trained policy file (:mod:`dobc_mj.control.policy`)."""
+    from dobc_mj.control.policy import load_policy
+
+    ctrl = load_policy(argument, name=f"policy:{argument}")
+    if ctrl.n != structure.n:
+        raise ValueError(f"policy {argument!r} drives {ctrl.n} storeys but the structure has {structure.n}")
+    return ctrl
+
+
+register_controller_family("policy", _policy_file)
+_BUILTIN_FAMILIES.add("policy")
+
+
+def _shipped(name):
+    def factory(structure, **_):
+        from dobc_mj.control.policy import load_policy, shipped_policy_path
+
+        ctrl = load_policy(shipped_policy_path(name), name=name)
+        if ctrl.n != structure.n:
+            raise ValueError(f"the shipped policy {name!r} drives {ctrl.n} storeys but the structure has {structure.n}")
+        return ctrl
+
+    return factory
+
+
+# Policies shipped as package data (dobc_mj/control/policies/NAME.npz), by name: trained by ``dobc-mj train``.
+for _name in ("sac",):
+    from dobc_mj.control.policy import shipped_policy_path as _path
+
+    if _path(_name).is_file():
+        register_controller(_name, _shipped(_name))
+        _BUILTIN.add(_name)

@@ -2,7 +2,9 @@
 
 An *episode* is (record, scale, perturbation): the plant is the paper building perturbed as asked, shaken by
 the scaled record, with the exogenous disturbance ω0 of :func:`dobc_mj.model.disturbance.paper_exosystem` applied
-(unless turned off). Every controller runs every episode with its design on the **nominal** building, and
+(unless turned off). Every other setting — control period, actuator capacity, tail — is that of the shared
+:class:`dobc_mj.evaluation.episode.EpisodeSpec`, whose defaults are the Gymnasium env's: a policy trained on
+the env is scored here on the problem it was trained on. Every controller runs every episode with its design on the **nominal** building, and
 each episode is also run uncontrolled: that run is the reference the criteria J1–J6, J13 are normalised by
 (:func:`dobc_mj.evaluation.metrics.benchmark_criteria`). Episodes run in parallel processes; a task is a small picklable
 :class:`EpisodeTask` and the worker builds the plant, the record and the controller (by name) itself.
@@ -16,6 +18,7 @@ diverged gives ``status == "reference diverged"`` and J = NaN for the controlled
 from __future__ import annotations
 
 import csv
+import dataclasses
 import functools
 import math
 import multiprocessing
@@ -28,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dobc_mj.evaluation.episode import DEFAULT_SPEC, EpisodeSpec
 from dobc_mj.evaluation.metrics import CRITERIA, ResponseMetrics, benchmark_criteria, response_metrics
 
 __all__ = [
@@ -138,12 +142,14 @@ def controller_names() -> tuple[str, ...]:
     return names()
 
 
-def _install_controllers(factories: dict) -> None:
+def _install_controllers(factories: dict, families: dict | None = None) -> None:
     """Worker initialiser: the user's registrations of the parent process (spawned workers start clean)."""
-    from dobc_mj.control.registry import register_controller
+    from dobc_mj.control.registry import register_controller, register_controller_family
 
     for name, factory in factories.items():
         register_controller(name, factory, replace=True)
+    for prefix, loader in (families or {}).items():
+        register_controller_family(prefix, loader, replace=True)
 
 
 # ---------------------------------------------------------------------------------------------- episodes
@@ -171,30 +177,47 @@ class EpisodeTask:
         Physics step.
     control_period : float or None, s
         Control period (None: the physics step).
-    force_limit : float or None, N
-        Actuator saturation.
+    force_limit : float, tuple or None, N
+        Actuator saturation (one value or one per storey); replaces ``force_ratio``.
+    force_ratio : float or None
+        Saturation per storey as a fraction of the storey's weight m_i g (None with no ``force_limit``:
+        unlimited).
+    tail : float, s
+        Free vibration appended after the record.
+
+    The defaults are those of :data:`~dobc_mj.evaluation.episode.DEFAULT_SPEC` (the env's).
     """
 
     controller: str | None
     record: str
     scale: float
     perturbation: Perturbation
-    duration: float | None = None
-    disturbance: bool = True
-    xi0: tuple | None = None
-    timestep: float = 1e-3
-    control_period: float | None = None
-    force_limit: float | None = None
+    duration: float | None = DEFAULT_SPEC.duration
+    disturbance: bool = DEFAULT_SPEC.disturbance
+    xi0: tuple | None = DEFAULT_SPEC.xi0
+    timestep: float = DEFAULT_SPEC.timestep
+    control_period: float | None = DEFAULT_SPEC.control_period
+    force_limit: float | tuple | None = DEFAULT_SPEC.force_limit
+    force_ratio: float | None = DEFAULT_SPEC.force_ratio
+    tail: float = DEFAULT_SPEC.tail
 
     @property
     def episode(self) -> tuple:
         """The key shared by a controlled run and its uncontrolled reference."""
         return (self.record, self.scale, self.perturbation.label)
 
+    @property
+    def spec(self) -> EpisodeSpec:
+        """The :class:`~dobc_mj.evaluation.episode.EpisodeSpec` of this run."""
+        return EpisodeSpec(record=self.record, scale=self.scale, perturbation=self.perturbation.factor,
+                           which=self.perturbation.which, disturbance=self.disturbance, xi0=self.xi0,
+                           control_period=self.timestep if self.control_period is None else self.control_period,
+                           timestep=self.timestep, force_ratio=self.force_ratio, force_limit=self.force_limit,
+                           duration=self.duration, tail=self.tail)  # fmt: skip
+
     def reference(self) -> "EpisodeTask":
         """The uncontrolled run of the same episode."""
-        return EpisodeTask(None, self.record, self.scale, self.perturbation, self.duration, self.disturbance,
-                           self.xi0, self.timestep, self.control_period, self.force_limit)
+        return dataclasses.replace(self, controller=None)
 
 
 @functools.lru_cache(maxsize=None)
@@ -204,16 +227,8 @@ def _nominal():
     return paper_building()
 
 
-@functools.lru_cache(maxsize=16)
-def _motion(record: str, scale: float, duration: float | None):
-    from dobc_mj.model.ground_motion import load_record
-
-    motion = load_record(record)
-    if scale != 1.0:
-        motion = motion.scaled(scale)
-    if duration is not None:
-        motion = motion.truncated(duration)
-    return motion
+def _motion(record: str, scale: float, duration: float | None, tail: float = 0.0):
+    return DEFAULT_SPEC.replace(record=record, scale=scale, duration=duration, tail=tail).motion()
 
 
 @functools.lru_cache(maxsize=None)
@@ -232,17 +247,17 @@ def run_episode(task: EpisodeTask) -> dict:
     dict
         ``metrics`` (ResponseMetrics or None), ``wall_time`` (s, simulation only) and ``error`` (str or None).
     """
-    from dobc_mj.model.disturbance import paper_exosystem
     from dobc_mj.physics.simulation import ShearFrameSim
 
     start = time.perf_counter()
     try:
-        plant = task.perturbation.plant(_nominal())
-        motion = _motion(task.record, task.scale, task.duration)
-        exo = paper_exosystem(None if task.xi0 is None else np.array(task.xi0)) if task.disturbance else None
+        spec = task.spec
+        nominal = _nominal()
+        plant = task.perturbation.plant(nominal)
         ctrl = None if task.controller is None else _controller(task.controller)
-        sim = ShearFrameSim(plant, timestep=task.timestep, force_limit=task.force_limit)
-        res = sim.run_record(motion, controller=ctrl, control_period=task.control_period, exosystem=exo)
+        sim = ShearFrameSim(plant, timestep=spec.timestep, force_limit=spec.force_limits(nominal))
+        res = sim.run_record(spec.motion(), controller=ctrl, control_period=spec.control_period,
+                             exosystem=spec.exosystem())  # fmt: skip
         return {"metrics": response_metrics(res), "wall_time": res.wall_time, "error": None}
     except (ValueError, ArithmeticError, RuntimeError) as exc:  # numerical failure: report, do not stop the suite
         return {"metrics": None, "wall_time": time.perf_counter() - start, "error": f"{type(exc).__name__}: {exc}"}
@@ -253,7 +268,7 @@ def _execute(tasks: list[EpisodeTask], workers: int, progress: bool) -> dict:
 
     results = {}
     # Longest records first so that the pool is not left waiting on one long episode at the end.
-    order = sorted(tasks, key=lambda k: -_motion(k.record, k.scale, k.duration).duration)
+    order = sorted(tasks, key=lambda k: -k.spec.motion().duration)
     with tqdm(total=len(order), desc="compare", unit="episode", disable=not progress, mininterval=0.5) as bar:
         if workers <= 1:
             for task in order:
@@ -262,10 +277,10 @@ def _execute(tasks: list[EpisodeTask], workers: int, progress: bool) -> dict:
             return results
         # spawn: workers start clean (no inherited threads or MuJoCo state) and import what they need.
         ctx = multiprocessing.get_context("spawn")
-        from dobc_mj.control.registry import registered_factories
+        from dobc_mj.control.registry import registered_factories, registered_families
 
-        with ProcessPoolExecutor(max_workers=min(workers, len(order)), mp_context=ctx,
-                                 initializer=_install_controllers, initargs=(registered_factories(),)) as pool:
+        with ProcessPoolExecutor(max_workers=min(workers, len(order)), mp_context=ctx, initializer=_install_controllers,
+                                 initargs=(registered_factories(), registered_families())) as pool:
             futures = {pool.submit(run_episode, task): task for task in order}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
@@ -329,16 +344,19 @@ def run_suite(
     *,
     disturbance: bool = True,
     xi0=None,
-    timestep: float = 1e-3,
-    control_period: float | None = None,
-    force_limit: float | None = None,
+    timestep: float = DEFAULT_SPEC.timestep,
+    control_period: float | None = DEFAULT_SPEC.control_period,
+    force_limit=DEFAULT_SPEC.force_limit,
+    force_ratio: float | None = DEFAULT_SPEC.force_ratio,
+    tail: float = DEFAULT_SPEC.tail,
 ) -> list[dict]:
     """Run every (controller × record × scale × perturbation) episode and its uncontrolled reference.
 
     Parameters
     ----------
     controllers : sequence of str, optional
-        Names of :func:`controller_names` (default all). ``"uncontrolled"`` is scored from the reference
+        Names of :func:`controller_names` or ``PREFIX:ARGUMENT`` of a controller family, e.g.
+        ``"policy:runs/sac/policy.npz"`` (default all registered names). ``"uncontrolled"`` is scored from the reference
         run itself (J1–J6 = 1, J11 = J13 = 0).
     records : sequence of str
         Record names or paths (:func:`dobc_mj.model.ground_motion.load_record`).
@@ -357,9 +375,13 @@ def run_suite(
     xi0 : (4,) array_like, optional
         ξ(0) of the exosystem.
     timestep, control_period : float, s
-        Physics step and control period (default: the physics step).
-    force_limit : float, N, optional
-        Actuator saturation for every controller.
+        Physics step and control period (defaults: 1 ms and 5 ms, the episode spec's; None: the physics step).
+    force_limit : float or (n,) sequence, N, optional
+        Actuator saturation for every controller; replaces ``force_ratio``.
+    force_ratio : float or None
+        Saturation per storey as a fraction of its weight m_i g (default 0.5, the env's; None: unlimited).
+    tail : float, s
+        Free vibration appended to every record.
 
     Notes
     -----
@@ -372,11 +394,13 @@ def run_suite(
         One row per controlled run with the keys :data:`ROW_FIELDS` (see the module docstring for
         ``status``). Order: controllers, records, scales, perturbations as given.
     """
+    from dobc_mj.control.registry import is_controller_name
+
     names = controller_names()
     controllers = list(dict.fromkeys(names if controllers is None else controllers))
     if not controllers:
         raise ValueError("no controller to compare")
-    unknown = [c for c in controllers if c not in names]
+    unknown = [c for c in controllers if not is_controller_name(c)]
     if unknown:
         raise ValueError(f"unknown controller(s) {', '.join(map(repr, unknown))}; expected some of {', '.join(names)}")
     records = list(dict.fromkeys(str(r) for r in records))
@@ -399,12 +423,19 @@ def run_suite(
             raise ValueError(f"control period {control_period} s must be a whole multiple of the timestep {h} s")
     for r in records:  # fail early (and in this process) on a bad record, scale or duration
         for s in scales:
-            _motion(r, s, None if duration is None else float(duration))
+            _motion(r, s, None if duration is None else float(duration), float(tail))
+    for c in controllers:  # fail early on a family name whose file does not load (e.g. a missing policy)
+        if ":" in c:
+            from dobc_mj.control.registry import make_controller
+
+            make_controller(c, _nominal())
     workers = max(1, int(os.cpu_count() or 1) if workers is None else int(workers))
     common = dict(duration=None if duration is None else float(duration), disturbance=bool(disturbance),
                   xi0=None if xi0 is None else tuple(float(x) for x in np.ravel(xi0)), timestep=float(timestep),
                   control_period=None if control_period is None else float(control_period),
-                  force_limit=None if force_limit is None else float(force_limit))  # fmt: skip
+                  force_limit=_force_limit(force_limit), force_ratio=None if force_ratio is None else float(force_ratio),
+                  tail=float(tail))  # fmt: skip
+    EpisodeTask(None, records[0], scales[0], perts[0], **common).spec  # validates the settings before any run
     plan = [(c, EpisodeTask(c, r, s, p, **common)) for c in controllers for r in records for s in scales for p in perts]
     refs = {t.episode: t.reference() for _, t in plan}
     tasks = list(refs.values()) + [t for c, t in plan if c != "uncontrolled"]
@@ -414,6 +445,13 @@ def run_suite(
         ref = results[refs[t.episode]]
         rows.append(_row(c, t, ref if c == "uncontrolled" else results[t], ref))
     return rows
+
+
+def _force_limit(value):
+    if value is None:
+        return None
+    F = np.ravel(np.asarray(value, float))
+    return float(F[0]) if F.size == 1 else tuple(float(x) for x in F)
 
 
 # ---------------------------------------------------------------------------------------------- reports

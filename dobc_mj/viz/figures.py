@@ -16,7 +16,7 @@ from dobc_mj.evaluation.metrics import CRITERIA
 from dobc_mj.model.structure import paper_building
 from dobc_mj.model.units import G
 
-__all__ = ["paper_figures", "compare_figure", "save_figure", "save_compare_figure"]
+__all__ = ["paper_figures", "compare_figure", "save_figure", "save_compare_figure", "learning_curve_figure"]
 
 
 def _subplots(*args, constrained_layout: bool = False, **kwargs):
@@ -189,3 +189,27 @@ def compare_figure(rows: list[dict]) -> Figure:
 def save_compare_figure(rows: list[dict], path) -> None:
     """:func:`compare_figure` of ``rows`` written to ``path``."""
     save_figure(compare_figure(rows), path)
+
+
+# ---------------------------------------------------------------------------------------------- training
+def learning_curve_figure(rows: list[dict]) -> Figure:
+    """Mean reward per step of every finished training episode against training steps (``dobc-mj train``).
+
+    ``rows`` have ``timesteps`` and ``reward_per_step``; a running mean over 10 episodes is drawn on top.
+    """
+    fig, ax = _subplots(figsize=(6.4, 3.6), constrained_layout=True)
+    x = np.array([r["timesteps"] for r in rows], float)
+    y = np.array([r["reward_per_step"] for r in rows], float)
+    if x.size:
+        ax.plot(x, y, ".", color="0.6", ms=3, label="episode")
+        k = min(10, x.size)
+        smooth = np.convolve(y, np.ones(k) / k, mode="valid")
+        ax.plot(x[k - 1 :], smooth, color="C0", lw=1.5, label=f"mean of {k}")
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no finished episode", ha="center", va="center", transform=ax.transAxes)
+    ax.set_xlabel("training steps (control periods)")
+    ax.set_ylabel("reward per step")
+    ax.set_title("learning curve", fontsize=10)
+    ax.grid(alpha=0.3)
+    return fig
