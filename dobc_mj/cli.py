@@ -392,6 +392,8 @@ def add_train_parser(subparsers):
     p.add_argument("--net", default=",".join(map(str, d.net)), metavar="LIST",
                    help=f"hidden layer sizes (default {','.join(map(str, d.net))})")
     p.add_argument("--normalize", action="store_true", help="VecNormalize the observations (baked into the file)")
+    p.add_argument("--gamma", type=float, default=d.gamma, help=f"discount (default {d.gamma})")
+    p.add_argument("--max-minutes", type=float, default=None, metavar="MIN", help="stop training after MIN minutes")
     p.add_argument("--workers", type=int, default=os.cpu_count(), help="evaluation worker processes")
     p.add_argument("--no-eval", action="store_true", help="train and export only")
     p.add_argument("-o", "--output", default=TRAIN_OUTPUT, help=f"output folder (default {TRAIN_OUTPUT})")
@@ -411,12 +413,12 @@ def _cmd_train(args) -> int:
         train_records=tuple(s.strip() for s in args.train_records.split(",") if s.strip()),
         eval_records=tuple(_csv_list(args.eval_records, "eval-records")), eval_duration=args.eval_duration,
         baselines=tuple(_csv_list(args.baselines, "baselines")), window=args.window, n_envs=args.n_envs, net=net,
-        normalize=args.normalize,
+        normalize=args.normalize, gamma=args.gamma, max_minutes=args.max_minutes,
     )  # fmt: skip
     command = "dobc-mj " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith(("dobc-mj", "cli.py")) else None
     result = train(config, args.output, workers=args.workers, progress=sys.stderr.isatty(), command=command,
                    evaluate=not args.no_eval)  # fmt: skip
-    print(f"trained {config.algorithm} for {config.steps} steps in {result['train_s']:.0f} s "
+    print(f"trained {config.algorithm} for {result['steps']} steps in {result['train_s']:.0f} s "
           f"({result['steps_per_s']:.0f} steps/s, env + update)")  # fmt: skip
     if "table" in result:
         print(result["table"])

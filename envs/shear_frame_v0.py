@@ -278,7 +278,7 @@ class ShearFrameEnv(gymnasium.Env):
             "d_dot0": None,
         }
         self.distribution = None if distribution is None else EpisodeDistribution.from_options(
-            distribution, self._base_spec())  # fmt: skip
+            distribution, self.base_spec())  # fmt: skip
         self.episode_spec: EpisodeSpec | None = None
 
         self.obs_ground_acc = bool(obs_ground_acc)
@@ -376,7 +376,7 @@ class ShearFrameEnv(gymnasium.Env):
                 s[key] = v
         return s
 
-    def _base_spec(self) -> EpisodeSpec:
+    def base_spec(self) -> EpisodeSpec:
         """The constructor's episode as an :class:`EpisodeSpec` (a GroundMotion record is named by its name)."""
         d = self._defaults
         rec = d["record"]
@@ -397,7 +397,7 @@ class ShearFrameEnv(gymnasium.Env):
         if spec is None and dist is None:
             return {}
         if spec is None:
-            spec = EpisodeDistribution.from_options(dist, self._base_spec()).draw(self.np_random)
+            spec = EpisodeDistribution.from_options(dist, self.base_spec()).draw(self.np_random)
         if not isinstance(spec, EpisodeSpec):
             raise ValueError(f"reset option spec must be an EpisodeSpec, got {type(spec).__name__}")
         F = spec.force_limits(self.structure)
@@ -415,7 +415,7 @@ class ShearFrameEnv(gymnasium.Env):
         (a GroundMotion object or a custom Exosystem), i.e. ``compare`` could not replay it."""
         if not isinstance(s["record"], (str, os.PathLike)) or isinstance(s["disturbance"], Exosystem):
             return None
-        return self._base_spec().replace(
+        return self.base_spec().replace(
             record=str(s["record"]), scale=s["scale"], duration=s["duration"], tail=s["tail"],
             perturbation=s["perturbation"], which=s["perturbation_which"], disturbance=bool(s["disturbance"]),
             xi0=None if s["xi0"] is None else tuple(np.ravel(s["xi0"])))  # fmt: skip

@@ -84,6 +84,10 @@ class TrainConfig:
         Control period, capacity, ω0 of training and evaluation (default the shared one).
     normalize : bool
         VecNormalize the observations (its statistics are baked into the exported file).
+    max_minutes : float or None
+        Stop training after this wall time even if ``steps`` are not done (the steps done are reported).
+    extra : dict
+        Keyword arguments passed to the framework's algorithm (e.g. ``{"learning_rate": 1e-3}``).
     """
 
     algorithm: str = "sac"
@@ -104,6 +108,7 @@ class TrainConfig:
     reward_preset: str = "drift"
     spec: EpisodeSpec = DEFAULT_SPEC
     normalize: bool = False
+    max_minutes: float | None = None
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -197,7 +202,7 @@ def export_policy(model, env, *, vecnormalize=None, training: dict | None = None
     channels = [f"d_{i + 1}" for i in range(base.n)] + [f"d_dot_{i + 1}" for i in range(base.n)]
     if dim != len(channels):
         raise ValueError(f"the policy observes {dim} channels; export supports the (d, d_dot) observation only")
-    spec = spec or base.episode_spec or base._base_spec()
+    spec = spec or base.episode_spec or base.base_spec()
     return PolicyController(W, b, activation=act, squash=squash, obs_scale=base.obs_scale, force_limit=base.force_limit,
                             channels=channels, spec=spec.as_dict(), training=training or {}, **kw)  # fmt: skip
 
@@ -234,25 +239,28 @@ def _build(config: TrainConfig):
                        buffer_size=max(int(config.steps), 1000))  # fmt: skip
         model = sb3.SAC("MlpPolicy", venv, **(kwargs | config.extra))
     else:
-        n_steps = max(64, min(2048, int(config.steps) // int(config.n_envs)))
-        kwargs |= dict(n_steps=n_steps, batch_size=min(64, n_steps * int(config.n_envs)))
+        n_steps = max(16, min(256, int(config.steps) // int(config.n_envs)))
+        kwargs |= dict(n_steps=n_steps, batch_size=min(256, n_steps * int(config.n_envs)))
         model = sb3.PPO("MlpPolicy", venv, **(kwargs | config.extra))
     return model, venv, norm
 
 
 class _Curve:
-    """Per finished episode: timesteps so far, return, length, mean reward per step."""
+    """Per finished episode: timesteps so far, return, length, mean reward per step; stops at the time limit."""
 
-    def __init__(self):
+    def __init__(self, max_seconds: float | None = None):
         self.rows = []
+        self.deadline = None if max_seconds is None else time.perf_counter() + float(max_seconds)
 
     def callback(self):
         from stable_baselines3.common.callbacks import BaseCallback
 
-        rows = self.rows
+        rows, deadline = self.rows, self.deadline
 
         class Record(BaseCallback):
             def _on_step(self) -> bool:
+                if deadline is not None and time.perf_counter() > deadline:
+                    return False
                 for info in self.locals.get("infos", []):
                     ep = info.get("episode")
                     if ep is not None:
@@ -278,18 +286,20 @@ def train(config: TrainConfig, output=DEFAULT_OUTPUT, *, workers: int = 1, progr
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
     model, venv, norm = _build(config)
-    curve = _Curve()
+    curve = _Curve(None if config.max_minutes is None else 60.0 * config.max_minutes)
     start = time.perf_counter()
-    model.learn(total_timesteps=int(config.steps), callback=curve.callback(), progress_bar=False)
+    model.learn(total_timesteps=int(config.steps), callback=curve.callback(), progress_bar=progress)
     train_s = time.perf_counter() - start
-    training = {"algorithm": config.algorithm, "steps": int(config.steps), "seed": int(config.seed),
-                "command": command, "train_s": train_s, "steps_per_s": int(config.steps) / train_s,
+    done = int(model.num_timesteps)
+    training = {"algorithm": config.algorithm, "steps": done, "steps_requested": int(config.steps),
+                "seed": int(config.seed), "command": command, "train_s": train_s, "steps_per_s": done / train_s,
                 "config": config.as_dict(), "versions": _versions()}  # fmt: skip
     env0 = venv.venv.envs[0] if norm is not None else venv.envs[0]
     policy = export_policy(model, env0, vecnormalize=norm, training=training, spec=config.spec)
     files = {"policy": save_policy(policy, out / "policy.npz")}
     files |= _write_curve(curve.rows, out)
-    result = {"policy": str(files["policy"]), "learning_curve": curve.rows, "train_s": train_s,
+    model.save(out / "model.zip")  # the framework's own checkpoint, to continue training
+    result = {"policy": str(files["policy"]), "learning_curve": curve.rows, "train_s": train_s, "steps": done,
               "steps_per_s": training["steps_per_s"]}  # fmt: skip
     if evaluate:
         result |= evaluate_policy(files["policy"], config, out, workers=workers, progress=progress)
