@@ -206,6 +206,40 @@ def bench_env(nsteps: int, repeat: int) -> dict:
     return out
 
 
+# ------------------------------------------------------------------------------------------ (8)
+def bench_vector_env(nsteps: int, repeat: int, num_envs: int = 16) -> dict:
+    """Steps/s of N envs: the natively batched vector env (mujoco.batch) against SyncVectorEnv of single envs.
+
+    Both step N = ``num_envs`` sub-envs with random actions in [−1, 1] (the same for both) and autoreset
+    (NEXT_STEP); env steps/s counts every sub-env (N per ``step`` call). The target: ≥ 5 × SyncVectorEnv.
+    """
+    kw = dict(duration=5.0, observation="normalised", reward_preset="drift")
+    cases = {
+        "vector_entry_point (mujoco.batch)": lambda: gymnasium.make_vec(
+            "dobc_mj/ShearFrame-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", **kw),
+        "SyncVectorEnv": lambda: gymnasium.make_vec("dobc_mj/ShearFrame-v0", num_envs=num_envs,
+                                                    vectorization_mode="sync", **kw),
+    }  # fmt: skip
+    actions = np.random.default_rng(0).uniform(-1, 1, (nsteps, num_envs, 4)).astype(np.float32)
+    out = {"num_envs": num_envs, "steps": nsteps, "env_kwargs": kw}
+    for name, make in cases.items():
+        venv = make()
+        venv.reset(seed=0)
+        for a in actions[: min(200, nsteps)]:  # warm-up (compiled kernels, caches)
+            venv.step(a)
+        runs = []
+        for _ in range(repeat):
+            venv.reset(seed=0)
+            t0 = time.perf_counter()
+            for a in actions:
+                venv.step(a)
+            runs.append(nsteps * num_envs / (time.perf_counter() - t0))
+        out[name] = {"env_steps_per_s": max(runs), "runs": runs}
+        venv.close()
+    out["speedup"] = out["vector_entry_point (mujoco.batch)"]["env_steps_per_s"] / out["SyncVectorEnv"]["env_steps_per_s"]
+    return out
+
+
 # ------------------------------------------------------------------------------------------ (5)
 def bench_batch(motion, exo, nsim: int, repeat: int, floor_us: float) -> dict:
     building = paper_building()
@@ -431,7 +465,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="5 s of the record, fewer repeats (about a minute)")
     ap.add_argument("--repeat", type=int, default=None, help="timed repeats per measurement (default 5, quick 2)")
-    ap.add_argument("--only", default="1,2,3,4,5,6,7", help="comma-separated items to run, e.g. 1,2,3 (default all)")
+    ap.add_argument("--only", default="1,2,3,4,5,6,7,8", help="comma-separated items to run, e.g. 1,2,3 (default all)")
     ap.add_argument("--out", type=Path, default=None, help="JSON file (default benchmarks/results/<UTC time>.json)")
     args = ap.parse_args(argv)
     only = {int(x) for x in args.only.split(",") if x.strip()}
@@ -463,6 +497,11 @@ def main(argv=None) -> int:
     if 7 in only:
         print("(7) solve_ivp peer …", flush=True)
         R["peer"] = bench_peer(peer_motion, exo, max(1, repeat // 2), (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10))
+    if 8 in only:
+        print("(8) vector env, N = 16 …", flush=True)
+        R["vector_env"] = v = bench_vector_env(500 if args.quick else 2000, max(1, repeat // 2))
+        print(f"    batched {v['vector_entry_point (mujoco.batch)']['env_steps_per_s']:.0f} env steps/s, "
+              f"SyncVectorEnv {v['SyncVectorEnv']['env_steps_per_s']:.0f}: {v['speedup']:.1f} × (target ≥ 5 ×)")
     R["total_s"] = time.perf_counter() - t_all
     rows, verdict = summarise(R)
     R["targets"] = verdict

@@ -41,14 +41,15 @@ class ShearFrameVectorEnv(VectorEnv):
     ----------
     num_envs : int
     nthread : int
-        Threads of the batch (default 1: the envs of a training run usually share the cores with the learner).
+        Threads of the batch (default 0: all CPUs; 1 leaves the other cores to a learner). The batch is
+        persistent (each simulation keeps its MjData between calls).
     **kwargs
         The single env's arguments (:class:`~dobc_mj.envs.shear_frame_v0.ShearFrameEnv`).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, *, nthread: int = 1, **kwargs):
+    def __init__(self, num_envs: int = 1, *, nthread: int = 0, **kwargs):
         import mujoco.batch
 
         for key, neutral in _UNSUPPORTED.items():
@@ -82,7 +83,7 @@ class ShearFrameVectorEnv(VectorEnv):
         self._drive = int(m.actuator("ground_drive").id)
         self._drive_act = int(m.actuator_actadr[self._drive])
         self._acc_adr = np.array([m.sensor_adr[m.sensor(f"acc_{i + 1}").id] for i in range(n)])
-        self.batch = mujoco.batch.Batch(m, N, int(nthread))
+        self.batch = mujoco.batch.Batch(m, N, int(nthread), persistent=True)
         self._qpos, self._qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
         self._ctrl, self._act = self.batch.bind("ctrl"), self.batch.bind("act")
         self._qfrc = self.batch.bind("qfrc_applied")
@@ -95,6 +96,11 @@ class ShearFrameVectorEnv(VectorEnv):
         self._k = np.zeros(N, int)
         self._ended = np.zeros(N, bool)
         self._started = False
+        self._substeps = np.arange(self.sub)
+        self._any_w0 = True
+        if not (np.all(np.diff(self._uid) == 1) and np.all(np.diff(self._vadr) == 1)):
+            raise ValueError("the storey actuators and joints must be consecutive in the model (as mjcf.py writes them)")
+        self._v0 = int(self._vadr[0])
 
     # ------------------------------------------------------------------ episodes
     def _sim(self, key) -> ShearFrameSim:
@@ -152,6 +158,7 @@ class ShearFrameVectorEnv(VectorEnv):
             self._w0[i, : w0.shape[0]] = w0
             self._nctrl[i] = nctrl
         self._slope = np.diff(self._a, axis=1) / self.timestep
+        self._any_w0 = any(s.disturbance for s in self._specs if s is not None)
         self.batch.set_models(self._models)
         ids = np.asarray(ids, int)
         self.batch.reset(ids)
@@ -193,20 +200,27 @@ class ShearFrameVectorEnv(VectorEnv):
         acc = np.zeros((N, n))
         Uap = np.zeros((N, n))
         ground = np.zeros(N)
+        base = self._k * self.sub
+        ground = self._a[rows, base]
         if live.size:
-            self._ctrl[live[:, None], self._uid] = U[live]
-            base = self._k * self.sub
+            every = live.size == N
+            ids = None if every else live
+            sel = slice(None) if every else live
+            self._ctrl[sel, self._uid[0] : self._uid[-1] + 1] = U[sel]  # u_1 … u_n are consecutive actuators
+            p = (base[sel, None] + self._substeps)  # (·, sub) physics-step indices of this control period
+            r = rows[sel, None]
+            slope, act = self._slope[r, p], self._a[r, p]
+            w0 = self._w0[r, p] if self._any_w0 else None
             for j in range(self.sub):
-                p = base + j
-                self._ctrl[live, self._drive] = self._slope[live, p[live]]
-                self._act[live, self._drive_act] = self._a[live, p[live]]
-                self._qfrc[live[:, None], self._vadr] = self._w0[live, p[live]]
-                self.batch.step(live)
+                self._ctrl[sel, self._drive] = slope[:, j]
+                self._act[sel, self._drive_act] = act[:, j]
+                if w0 is not None:
+                    self._qfrc[sel, self._v0 : self._v0 + self.n] = w0[:, j]
+                self.batch.step(ids)
                 if j == 0:  # the sensors describe the start of the step: t_k with U_k applied
-                    acc = self._sens[:, self._acc_adr].copy()
-                    Uap = self._afrc[:, self._uid].copy()
-                    ground = self._a[rows, base]
-            self._k[live] += 1
+                    acc = self._sens[:, self._acc_adr]
+                    Uap = self._afrc[:, self._uid]
+            self._k[sel] += 1
         d, v = self._qpos[:, self._qadr].copy(), self._qvel[:, self._vadr].copy()
         drift = np.diff(d, axis=1, prepend=0.0)
         wd, wa, wc = self._weights

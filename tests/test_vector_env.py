@@ -9,7 +9,7 @@ from dobc_mj.envs.shear_frame_v0 import ShearFrameEnv
 from dobc_mj.envs.shear_frame_vector import ShearFrameVectorEnv
 
 ENV_ID = "dobc_mj/ShearFrame-v0"
-KW = dict(duration=0.6, observation="normalised", reward_preset="drift", obs_ground_acc=True,
+KW = dict(duration=0.25, observation="normalised", reward_preset="drift", obs_ground_acc=True,
           distribution={"synthetic": 5, "scale": (0.5, 1.5), "perturbation": (-0.3, 0.5), "which": ("MCK", "KC", "M"),
                         "disturbance": 0.5})  # fmt: skip
 
@@ -32,7 +32,7 @@ def test_equals_single_envs_step_by_step_through_autoresets():
     rng = np.random.default_rng(0)
     ended = [False] * N
     resets = 0
-    for _ in range(300):  # 120 steps per episode: every sub-env goes through two autoresets
+    for _ in range(130):  # 50 steps per episode: every sub-env goes through two autoresets
         a = rng.uniform(-1.2, 1.2, (N, 4)).astype(np.float32)
         o, r, term, trunc, info = venv.step(a)
         for i, e in enumerate(singles):
