@@ -36,14 +36,14 @@ def test_checkpoint_round_trip_and_numpy_forward(tmp_path):
     np.testing.assert_array_equal(back.act(obs), pol.act(obs))
     assert back.training == {"seed": 3} and back.spec["control_period"] == 0.005
     # the forward pass written out by hand: scale, normalise, clip, two relu layers, tanh
-    z = np.clip((obs / pol.obs_scale - pol.obs_mean) / np.sqrt(pol.obs_var + 1e-8), -5, 5)
+    z = np.clip((obs - pol.obs_mean) / np.sqrt(pol.obs_var + 1e-8), -5, 5)
     h = np.maximum(z @ pol.W[0] + pol.b[0], 0)
     h = np.maximum(h @ pol.W[1] + pol.b[1], 0)
     np.testing.assert_allclose(back.act(obs), np.tanh(h @ pol.W[2] + pol.b[2]), rtol=1e-12)
     # as a controller: U = a · F from (d, ḋ)
     back.reset(0.005)
     U = back(0.0, obs[0, :4], obs[0, 4:])
-    np.testing.assert_allclose(U, pol.act(obs[0]) * pol.force_limit, rtol=1e-12)
+    np.testing.assert_allclose(U, pol.act(obs[0] / pol.obs_scale) * pol.force_limit, rtol=1e-12)
     assert np.all(np.abs(U) <= pol.force_limit)
 
 

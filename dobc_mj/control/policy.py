@@ -121,8 +121,12 @@ class PolicyController(Controller):
 
     # ------------------------------------------------------------------ inference
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic action(s) in [−1, 1] for env observations ``obs`` (obs_dim,) or (N, obs_dim)."""
-        z = (np.asarray(obs, float) / self.obs_scale - self.obs_mean) * self._inv_std
+        """Deterministic action(s) in [−1, 1] for env observations ``obs`` (obs_dim,) or (N, obs_dim).
+
+        ``obs`` is what the env returns (already divided by ``obs_scale``); the VecNormalize statistics are
+        applied here.
+        """
+        z = (np.asarray(obs, float) - self.obs_mean) * self._inv_std
         h = np.clip(z, -self.obs_clip, self.obs_clip)
         f = ACTIVATIONS[self.activation]
         last = len(self.W) - 1
@@ -140,7 +144,7 @@ class PolicyController(Controller):
         self._last = {}
 
     def __call__(self, t, d, d_dot):
-        a = self.act(np.concatenate([np.asarray(d, float), np.asarray(d_dot, float)]))
+        a = self.act(np.concatenate([np.asarray(d, float), np.asarray(d_dot, float)]) / self.obs_scale)
         self._last = {"action": a}
         return a * self.force_limit
 
