@@ -45,7 +45,8 @@ import numpy as np
 
 from dobc_mj.control.base import Controller
 
-__all__ = ["FORMAT", "ACTIVATIONS", "PolicyController", "load_policy", "save_policy", "shipped_policy_path"]
+__all__ = ["FORMAT", "ACTIVATIONS", "PolicyController", "load_policy", "save_policy", "shipped_policies",
+           "shipped_policy_path"]
 
 FORMAT = "dobc-mj-policy/1"
 ACTIVATIONS = {"relu": lambda x: np.maximum(x, 0.0), "tanh": np.tanh}
@@ -204,3 +205,8 @@ def load_policy(path, *, name: str | None = None) -> PolicyController:
 def shipped_policy_path(name: str) -> Path:
     """Path of a policy shipped with the package (``dobc_mj/control/policies/NAME.npz``)."""
     return Path(__file__).parent / "policies" / f"{name}.npz"
+
+
+def shipped_policies() -> tuple[str, ...]:
+    """Names of the policies shipped with the package (registered as controllers of those names)."""
+    return tuple(sorted(p.stem for p in (Path(__file__).parent / "policies").glob("*.npz")))

@@ -28,6 +28,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from dobc_mj.control.base import Controller, Uncontrolled
+from dobc_mj.control.policy import shipped_policies
 from dobc_mj.model.structure import Structure, paper_building
 
 __all__ = [
@@ -267,10 +268,8 @@ def _shipped(name):
     return factory
 
 
-# Policies shipped as package data (dobc_mj/control/policies/NAME.npz), by name: trained by ``dobc-mj train``.
-for _name in ("sac",):
-    from dobc_mj.control.policy import shipped_policy_path as _path
-
-    if _path(_name).is_file():
-        register_controller(_name, _shipped(_name))
-        _BUILTIN.add(_name)
+# Policies shipped as package data (dobc_mj/control/policies/NAME.npz), by name: trained by ``dobc-mj train``
+# (each file records its training command and seed; docs/rl.md).
+for _name in shipped_policies():
+    register_controller(_name, _shipped(_name))
+    _BUILTIN.add(_name)
