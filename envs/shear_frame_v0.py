@@ -91,7 +91,7 @@ class ShearFrameEnv(gymnasium.Env):
 
     ## Action Space
 
-    ``Box(-1, 1, (n,), float64)``: each storey's force as a fraction of its force limit. The env clips the
+    ``Box(-1, 1, (n,), float32)``: each storey's force as a fraction of its force limit. The env clips the
     action to [−1, 1] and applies U_i = a_i · F_i, where F_i is ``force_limit`` (default
     ``DEFAULT_FORCE_RATIO`` · m_i g = 0.5 m_i g: 10.30 MN for storeys 1–2 and 5.15 MN for storeys 3–4 of the
     paper's building). The actuators' MJCF ``forcerange`` is the same limit.
@@ -102,7 +102,11 @@ class ShearFrameEnv(gymnasium.Env):
 
     ## Observation Space
 
-    ``Box(-inf, inf, (2n [+1] [+n],), float64)``, in this order (the default has the first 2n entries only):
+    ``Box(-bound, bound, (2n [+1] [+n],), float64)``, in this order (the default has the first 2n entries only),
+    in SI units (``observation="si"``, the table's) or divided by the documented scales of
+    :data:`OBSERVATIONS` (``observation="normalised"``: d_i / (drift_ratio_ref · H_i), ḋ_i / (ω_1 ·
+    drift_ratio_ref · H_i), accelerations / acc_ref; ``env.obs_scale`` holds them). The bounds are finite:
+    10 × the divergence limit for d, 10⁴ m/s for ḋ, 10⁵ m/s² for accelerations (in the observation's units).
 
     | Num           | Observation                                    | Min  | Max | XML element            | Unit |
     |---------------|------------------------------------------------|------|-----|------------------------|------|
@@ -130,7 +134,10 @@ class ShearFrameEnv(gymnasium.Env):
     - ``reward_ctrl`` = −ctrl_weight · mean_i (U_i / F_i)², U the force applied over [t_k, t_{k+1}).
 
     Defaults: drift_weight = 1, acc_weight = 1, ctrl_weight = 0.1. Uncontrolled under El Centro (default settings) the
-    drift and acceleration terms average −0.42 and −2.64 per step.
+    drift and acceleration terms average −0.42 and −2.64 per step: the acceleration term is 86 % of the penalty.
+    ``reward_preset="drift"`` (:data:`REWARD_PRESETS`: 1, 0.01, 0.01) leads with the drift for learning (the
+    acceleration term is then 6 %). Against the benchmark criteria: the drift term is the square of J1's drift
+    ratio per step and its sum J4's mean square; the acceleration term J5's (J2 at the peak); the control term J11's.
 
     ## Starting State
 
@@ -165,8 +172,12 @@ class ShearFrameEnv(gymnasium.Env):
     | ``force_limit``      | float, (n,) or None | None → 0.5 m_i g | F_i, N |
     | ``perturbation``     | float | 0.0 | plant matrices scaled by 1 + perturbation |
     | ``perturbation_which`` | "MCK", "KC", "M" | "MCK" | which matrices are perturbed |
-    | ``disturbance``      | bool or Exosystem | False | exogenous ω0 (True: the paper's W, V) |
+    | ``disturbance``      | bool or Exosystem | True | exogenous ω0 (True: the paper's W, V), as in ``compare`` |
     | ``xi0``              | (q,) or None | None → ones | ξ(0) of the exosystem |
+    | ``spec``             | EpisodeSpec or None | None | replaces every episode argument above (record … xi0, control_period, timestep, force_limit) |
+    | ``distribution``     | dict or EpisodeDistribution | None | draw every episode (``reset``) from it with ``self.np_random`` |
+    | ``observation``      | "si" or "normalised" | "si" | observation units (see Observation Space) |
+    | ``reward_preset``    | None, "default", "drift" | None | replaces the three reward weights |
     | ``divergence_limit`` | float or None | None → total height | |d_i| that terminates, m |
     | ``obs_ground_acc``   | bool | False | append ẍg to the observation |
     | ``obs_acc_abs``      | bool | False | append the absolute storey accelerations |
@@ -181,7 +192,11 @@ class ShearFrameEnv(gymnasium.Env):
 
     ``reset(seed=..., options=...)`` accepts the keys of :data:`RESET_OPTIONS` (``record``, ``scale``,
     ``duration``, ``tail``, ``perturbation``, ``perturbation_which``, ``disturbance``, ``xi0``, ``d0``,
-    ``d_dot0``); each overrides the constructor's value for that episode only. Simulations are cached per
+    ``d_dot0``, ``spec``, ``distribution``); each overrides the constructor's value for that episode only.
+    ``spec`` sets the whole episode, ``distribution`` draws it (its keys: the fields of
+    :class:`~dobc_mj.evaluation.episode.EpisodeDistribution`); after ``reset``, ``env.episode_spec`` is the
+    episode as an EpisodeSpec (what ``compare`` replays). The defaults of the episode are those of
+    :data:`~dobc_mj.evaluation.episode.DEFAULT_SPEC`, shared with ``dobc-mj compare``. Simulations are cached per
     perturbation (force limit and timestep are fixed per env), ground motions per (record, scale, duration,
     tail), so resets are cheap.
 
@@ -192,7 +207,8 @@ class ShearFrameEnv(gymnasium.Env):
 
     ## Version History
 
-    - v0: initial version (MuJoCo 4.0, Gymnasium 1.4).
+    - v0: initial version (MuJoCo 4.0, Gymnasium 1.4). Before the first release its episode defaults became the
+      shared episode spec's (ω0 on by default), the action space float32 and the observation bounds finite.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / DEFAULT_CONTROL_PERIOD)}
