@@ -99,7 +99,8 @@ class ShearFrameVectorEnv(VectorEnv):
         self._substeps = np.arange(self.sub)
         self._any_w0 = True
         if not (np.all(np.diff(self._uid) == 1) and np.all(np.diff(self._vadr) == 1)):
-            raise ValueError("the storey actuators and joints must be consecutive in the model (as mjcf.py writes them)")
+            raise ValueError("the storey actuators and joints must be consecutive in the model "
+                             "(as mjcf.py writes them)")
         self._v0 = int(self._vadr[0])
 
     # ------------------------------------------------------------------ episodes
@@ -240,7 +241,8 @@ class ShearFrameVectorEnv(VectorEnv):
         obs = self._observe()
         t = self._k * self.control_period
         info = {"t": t, "d": d, "d_dot": v, "drift": drift, "acc_abs": acc, "U": Uap, "ground_acc": ground,
-                "reward_drift": r_drift, "reward_acc": r_acc, "reward_ctrl": r_ctrl, "divergence": terminated}  # fmt: skip
+                "reward_drift": r_drift, "reward_acc": r_acc, "reward_ctrl": r_ctrl,
+                "divergence": terminated}  # fmt: skip
         return obs, reward, terminated, truncated, info
 
     def close_extras(self, **kwargs):

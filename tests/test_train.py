@@ -29,7 +29,8 @@ def test_missing_extra_is_a_clear_error(capsys):
 
 
 @pytest.mark.rl
-@pytest.mark.skipif(not HAS_RL, reason="the optional 'rl' extra (stable-baselines3) is not installed: pip install '.[rl]'")
+@pytest.mark.skipif(not HAS_RL, reason="the optional 'rl' extra (stable-baselines3) is not installed: "
+                    "pip install '.[rl]'")
 def test_smoke_training_is_scored_through_compare(tmp_path):
     out = tmp_path / "run"
     code = main(["train", "--algorithm", "ppo", "--steps", "256", "--synthetic", "3", "--window", "0.5",

@@ -84,7 +84,8 @@ class PolicyController(Controller):
         self.W = [np.array(w, float) for w in weights]
         self.b = [np.array(b, float).reshape(-1) for b in biases]
         if not self.W or len(self.W) != len(self.b):
-            raise ValueError(f"a policy needs as many weight matrices as bias vectors (>= 1), got {len(self.W)} and {len(self.b)}")
+            raise ValueError(f"a policy needs as many weight matrices as bias vectors (>= 1), "
+                             f"got {len(self.W)} and {len(self.b)}")
         for i, (w, b) in enumerate(zip(self.W, self.b)):
             if w.ndim != 2 or w.shape[1] != b.size or (i and w.shape[0] != self.W[i - 1].shape[1]):
                 raise ValueError(f"policy layer {i}: weights {w.shape} and bias {b.shape} do not chain")
@@ -194,7 +195,8 @@ def load_policy(path, *, name: str | None = None) -> PolicyController:
             [data[f"W{i}"] for i in range(L)], [data[f"b{i}"] for i in range(L)],
             activation=str(data["activation"]), squash=str(data["squash"]), obs_scale=data["obs_scale"],
             obs_mean=data["obs_mean"], obs_var=data["obs_var"], obs_clip=float(data["obs_clip"]),
-            obs_eps=float(data["obs_eps"]), force_limit=data["force_limit"], channels=[str(c) for c in data["channels"]],
+            obs_eps=float(data["obs_eps"]), force_limit=data["force_limit"],
+            channels=[str(c) for c in data["channels"]],
             spec=json.loads(str(data["spec"])), training=json.loads(str(data["training"])),
             name=name or f"policy:{path.name}",
         )  # fmt: skip

@@ -302,7 +302,8 @@ class EpisodeDistribution:
         for name in ("scale", "perturbation"):
             lo, hi = (float(x) for x in getattr(self, name))
             if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
-                raise ValueError(f"episode distribution: {name} must be (low, high) with low <= high, got {getattr(self, name)!r}")
+                raise ValueError(f"episode distribution: {name} must be (low, high) with low <= high, "
+                                 f"got {getattr(self, name)!r}")
             object.__setattr__(self, name, (lo, hi))
         if self.perturbation[0] <= -1:
             raise ValueError(f"episode distribution: perturbations must be > -1, got {self.perturbation!r}")

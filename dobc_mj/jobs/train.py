@@ -118,7 +118,8 @@ class TrainConfig:
             raise ValueError(f"steps must be a positive number of environment steps, got {self.steps!r}")
         leak = set(map(str, self.train_records)) & set(map(str, self.eval_records))
         if leak:
-            raise ValueError(f"held-out records {sorted(leak)} are also training records: the evaluation would not be held out")
+            raise ValueError(f"held-out records {sorted(leak)} are also training records: "
+                             "the evaluation would not be held out")
         if not self.eval_records:
             raise ValueError("no held-out record to evaluate on")
         if not (self.window > 0):
