@@ -22,7 +22,8 @@ from gymnasium import spaces
 from dobc_mj.control.base import Controller
 from dobc_mj.control.registry import make_controller
 from dobc_mj.model.disturbance import Exosystem, paper_exosystem
-from dobc_mj.model.ground_motion import DEFAULT_RECORD, G, GroundMotion, is_generator_spec, load_record
+from dobc_mj.model.ground_motion import DEFAULT_RECORD, GroundMotion, is_generator_spec
+from dobc_mj.evaluation.episode import DEFAULT_SPEC, EpisodeDistribution, EpisodeSpec, load_motion
 from dobc_mj.physics.mjcf import scene_xml
 from dobc_mj.physics.simulation import DEFAULT_TIMESTEP, ShearFrameSim
 from dobc_mj.model.structure import Structure, paper_building
@@ -35,25 +36,40 @@ __all__ = [
     "DEFAULT_DRIFT_RATIO_REF",
     "DEFAULT_ACC_REF",
     "RESET_OPTIONS",
+    "REWARD_PRESETS",
+    "OBSERVATIONS",
 ]
 
-#: Default control period, s (200 Hz; 5 physics steps of 1 ms). The shortest modal period of the paper's
-#: building is 0.194 s, i.e. ~39 samples per period; the zero-order hold costs ω·dt/2 ≈ 4.6° at 32 rad/s.
-DEFAULT_CONTROL_PERIOD = 5e-3
-#: Default actuator force limit per storey as a fraction of that storey's weight m_i·g (nominal masses).
-#: Half the weight holds a storey rigid against the ground's inertial load m_i·ẍg up to 0.5 g (El Centro:
-#: 0.319 g), which DOBC+TSMC needs: it cancels that load and the structure's own stiffness. The default LQR
-#: baseline peaks at 0.28 m_i g (storeys 3–4, El Centro), so it is never clipped by this limit.
-DEFAULT_FORCE_RATIO = 0.5
+#: Default control period, s (200 Hz; 5 physics steps of 1 ms): :data:`dobc_mj.evaluation.episode.DEFAULT_SPEC`,
+#: shared with ``dobc-mj compare``. The shortest modal period of the paper's building is 0.194 s, i.e. ~39
+#: samples per period; the zero-order hold costs ω·dt/2 ≈ 4.6° at 32 rad/s.
+DEFAULT_CONTROL_PERIOD = DEFAULT_SPEC.control_period
+#: Default actuator force limit per storey as a fraction of that storey's weight m_i·g (nominal masses), the
+#: episode spec's ``force_ratio``. Half the weight holds a storey rigid against the ground's inertial load
+#: m_i·ẍg up to 0.5 g (El Centro: 0.319 g), which DOBC+TSMC needs: it cancels that load and the structure's
+#: own stiffness. The default LQR baseline peaks at 0.28 m_i g (storeys 3–4, El Centro), never clipped.
+DEFAULT_FORCE_RATIO = DEFAULT_SPEC.force_ratio
 #: Drift-ratio scale of the reward, (d_i − d_{i−1}) / h_i (0.5 %, a usual serviceability limit).
 DEFAULT_DRIFT_RATIO_REF = 0.005
 #: Absolute-acceleration scale of the reward, m/s² (≈ 0.1 g).
 DEFAULT_ACC_REF = 1.0
 #: Keys accepted by ``reset(options=...)``; each overrides the constructor default for that episode only.
+#: ``spec`` (an EpisodeSpec) and ``distribution`` (a dict of :class:`EpisodeDistribution` fields, drawn
+#: from ``self.np_random``) set the episode; the other keys then override single fields of it.
 RESET_OPTIONS = (
     "record", "scale", "duration", "tail", "perturbation", "perturbation_which", "disturbance", "xi0",
-    "d0", "d_dot0", "scale_to",
+    "d0", "d_dot0", "scale_to", "spec", "distribution",
 )  # fmt: skip
+#: Reward weights (drift_weight, acc_weight, ctrl_weight) by preset name. ``"drift"`` leads with the drift
+#: (the J1/J4 terms) for learning: uncontrolled under El Centro its acceleration term is ~6 % of the penalty
+#: instead of 86 %, and a policy is not paid for trading drift against acceleration.
+REWARD_PRESETS = {"default": (1.0, 1.0, 0.1), "drift": (1.0, 0.01, 0.01)}
+#: Observation units: ``"si"`` (m, m/s, m/s²) or ``"normalised"`` (d_i / (drift_ratio_ref · H_i),
+#: ḋ_i / (ω_1 · drift_ratio_ref · H_i), accelerations / acc_ref; H_i the height of storey i above the ground,
+#: ω_1 the first natural circular frequency of the nominal structure).
+OBSERVATIONS = ("si", "normalised")
+#: Observation bounds in SI: |d| ≤ 10 × the divergence limit, |ḋ| ≤ 1e4 m/s, |accelerations| ≤ 1e5 m/s².
+_VEL_BOUND, _ACC_BOUND = 1e4, 1e5
 
 _CACHE_SIZE = 16  # ground-motion arrays kept per env
 
@@ -77,7 +93,7 @@ class ShearFrameEnv(gymnasium.Env):
 
     ## Action Space
 
-    ``Box(-1, 1, (n,), float64)``: each storey's force as a fraction of its force limit. The env clips the
+    ``Box(-1, 1, (n,), float32)``: each storey's force as a fraction of its force limit. The env clips the
     action to [−1, 1] and applies U_i = a_i · F_i, where F_i is ``force_limit`` (default
     ``DEFAULT_FORCE_RATIO`` · m_i g = 0.5 m_i g: 10.30 MN for storeys 1–2 and 5.15 MN for storeys 3–4 of the
     paper's building). The actuators' MJCF ``forcerange`` is the same limit.
@@ -88,7 +104,11 @@ class ShearFrameEnv(gymnasium.Env):
 
     ## Observation Space
 
-    ``Box(-inf, inf, (2n [+1] [+n],), float64)``, in this order (the default has the first 2n entries only):
+    ``Box(-bound, bound, (2n [+1] [+n],), float64)``, in this order (the default has the first 2n entries only),
+    in SI units (``observation="si"``, the table's) or divided by the documented scales of
+    :data:`OBSERVATIONS` (``observation="normalised"``: d_i / (drift_ratio_ref · H_i), ḋ_i / (ω_1 ·
+    drift_ratio_ref · H_i), accelerations / acc_ref; ``env.obs_scale`` holds them). The bounds are finite:
+    10 × the divergence limit for d, 10⁴ m/s for ḋ, 10⁵ m/s² for accelerations (in the observation's units).
 
     | Num           | Observation                                    | Min  | Max | XML element            | Unit |
     |---------------|------------------------------------------------|------|-----|------------------------|------|
@@ -116,7 +136,10 @@ class ShearFrameEnv(gymnasium.Env):
     - ``reward_ctrl`` = −ctrl_weight · mean_i (U_i / F_i)², U the force applied over [t_k, t_{k+1}).
 
     Defaults: drift_weight = 1, acc_weight = 1, ctrl_weight = 0.1. Uncontrolled under El Centro (default settings) the
-    drift and acceleration terms average −0.42 and −2.64 per step.
+    drift and acceleration terms average −0.42 and −2.64 per step: the acceleration term is 86 % of the penalty.
+    ``reward_preset="drift"`` (:data:`REWARD_PRESETS`: 1, 0.01, 0.01) leads with the drift for learning (the
+    acceleration term is then 6 %). Against the benchmark criteria: the drift term is the square of J1's drift
+    ratio per step and its sum J4's mean square; the acceleration term J5's (J2 at the peak); the control term J11's.
 
     ## Starting State
 
@@ -151,8 +174,12 @@ class ShearFrameEnv(gymnasium.Env):
     | ``force_limit``      | float, (n,) or None | None → 0.5 m_i g | F_i, N |
     | ``perturbation``     | float | 0.0 | plant matrices scaled by 1 + perturbation |
     | ``perturbation_which`` | "MCK", "KC", "M" | "MCK" | which matrices are perturbed |
-    | ``disturbance``      | bool or Exosystem | False | exogenous ω0 (True: the paper's W, V) |
+    | ``disturbance``      | bool or Exosystem | True | exogenous ω0 (True: the paper's W, V), as in ``compare`` |
     | ``xi0``              | (q,) or None | None → ones | ξ(0) of the exosystem |
+    | ``spec``             | EpisodeSpec or None | None | replaces every episode argument above (record … xi0, control_period, timestep, force_limit) |
+    | ``distribution``     | dict or EpisodeDistribution | None | draw every episode (``reset``) from it with ``self.np_random`` |
+    | ``observation``      | "si" or "normalised" | "si" | observation units (see Observation Space) |
+    | ``reward_preset``    | None, "default", "drift" | None | replaces the three reward weights |
     | ``divergence_limit`` | float or None | None → total height | |d_i| that terminates, m |
     | ``obs_ground_acc``   | bool | False | append ẍg to the observation |
     | ``obs_acc_abs``      | bool | False | append the absolute storey accelerations |
@@ -171,7 +198,10 @@ class ShearFrameEnv(gymnasium.Env):
     ``d_dot0``, ``scale_to`` — a target such as ``"sa:T1=0.4g"``, T1 the structure's fundamental period, or
     ``"pga=0.3g"``); each overrides the constructor's value for that episode only. A generator spec without a
     seed (``record="kt:pga=0.3g,duration=20"``) draws a new stochastic motion at every reset from the env's
-    seed. Simulations are cached per
+    seed. The option ``spec`` sets the whole episode, ``distribution`` draws it (its keys: the fields of
+    :class:`~dobc_mj.evaluation.episode.EpisodeDistribution`); after ``reset``, ``env.episode_spec`` is the
+    episode as an EpisodeSpec (what ``compare`` replays). The defaults of the episode are those of
+    :data:`~dobc_mj.evaluation.episode.DEFAULT_SPEC`, shared with ``dobc-mj compare``. Simulations are cached per
     perturbation (force limit and timestep are fixed per env), ground motions per (record, scale, duration,
     tail), so resets are cheap.
 
@@ -182,7 +212,8 @@ class ShearFrameEnv(gymnasium.Env):
 
     ## Version History
 
-    - v0: initial version (MuJoCo 4.0, Gymnasium 1.4).
+    - v0: initial version (MuJoCo 4.0, Gymnasium 1.4). Before the first release its episode defaults became the
+      shared episode spec's (ω0 on by default), the action space float32 and the observation bounds finite.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / DEFAULT_CONTROL_PERIOD)}
@@ -192,21 +223,25 @@ class ShearFrameEnv(gymnasium.Env):
         structure: Structure | None = None,
         *,
         record: str | os.PathLike | GroundMotion = DEFAULT_RECORD,
-        scale: float = 1.0,
-        duration: float | None = None,
-        tail: float = 0.0,
+        scale: float = DEFAULT_SPEC.scale,
+        duration: float | None = DEFAULT_SPEC.duration,
+        tail: float = DEFAULT_SPEC.tail,
         control_period: float = DEFAULT_CONTROL_PERIOD,
         timestep: float = DEFAULT_TIMESTEP,
         force_limit=None,
-        perturbation: float = 0.0,
-        perturbation_which: str = "MCK",
-        disturbance: bool | Exosystem = False,
+        perturbation: float = DEFAULT_SPEC.perturbation,
+        perturbation_which: str = DEFAULT_SPEC.which,
+        disturbance: bool | Exosystem = DEFAULT_SPEC.disturbance,
         xi0=None,
+        spec: EpisodeSpec | None = None,
+        distribution: dict | EpisodeDistribution | None = None,
         divergence_limit: float | None = None,
+        observation: str = "si",
         obs_ground_acc: bool = False,
         obs_acc_abs: bool = False,
         obs_noise_std=0.0,
         obs_delay: int = 0,
+        reward_preset: str | None = None,
         drift_weight: float = 1.0,
         acc_weight: float = 1.0,
         ctrl_weight: float = 0.1,
@@ -223,7 +258,17 @@ class ShearFrameEnv(gymnasium.Env):
         if not isinstance(self.structure, Structure):
             raise ValueError(f"structure must be a dobc_mj Structure, got {type(self.structure).__name__}")
         self.n = n = self.structure.n
-        masses = np.diag(self.structure.M)
+        if spec is not None:  # the episode spec replaces every episode argument
+            if not isinstance(spec, EpisodeSpec):
+                raise ValueError(f"spec must be an EpisodeSpec, got {type(spec).__name__}")
+            record, scale, duration, tail = spec.record, spec.scale, spec.duration, spec.tail
+            control_period, timestep = spec.control_period, spec.timestep
+            perturbation, perturbation_which = spec.perturbation, spec.which
+            disturbance, xi0 = spec.disturbance, spec.xi0
+            force_limit = spec.force_limits(self.structure)
+            if force_limit is None:
+                raise ValueError("the env needs a finite actuator capacity (actions are fractions of it): "
+                                 "give the spec a force_ratio or a force_limit")  # fmt: skip
 
         self.timestep = _positive("timestep", timestep)
         self.control_period = _positive("control_period", control_period)
@@ -233,7 +278,7 @@ class ShearFrameEnv(gymnasium.Env):
                 f"control_period {control_period} s must be a whole multiple of the physics timestep {timestep} s"
             )
         if force_limit is None:
-            F = DEFAULT_FORCE_RATIO * masses * G
+            F = DEFAULT_SPEC.force_limits(self.structure)
         else:
             F = np.array(np.broadcast_to(np.asarray(force_limit, float), (n,)))
             if not np.all(np.isfinite(F)) or np.any(F <= 0):
@@ -255,10 +300,16 @@ class ShearFrameEnv(gymnasium.Env):
             "d_dot0": None,
             "scale_to": None,  # e.g. "sa:T1=0.4g" (T1: this structure's fundamental period) or "pga=0.3g"
         }
+        self.distribution = None if distribution is None else EpisodeDistribution.from_options(
+            distribution, self.base_spec())  # fmt: skip
+        self.episode_spec: EpisodeSpec | None = None
 
         self.obs_ground_acc = bool(obs_ground_acc)
         self.obs_acc_abs = bool(obs_acc_abs)
         self.obs_dim = 2 * n + int(self.obs_ground_acc) + n * int(self.obs_acc_abs)
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {', '.join(OBSERVATIONS)}, got {observation!r}")
+        self.observation = observation
         std = np.array(obs_noise_std, dtype=float)
         if std.ndim == 0:
             std = np.full(self.obs_dim, float(std))
@@ -273,14 +324,23 @@ class ShearFrameEnv(gymnasium.Env):
             raise ValueError(f"obs_delay must be an integer number of control periods >= 0, got {obs_delay!r}")
         self.obs_delay = int(obs_delay)
 
+        if reward_preset is not None:  # the preset replaces the three weights
+            if reward_preset not in REWARD_PRESETS:
+                raise ValueError(f"reward_preset must be one of {', '.join(REWARD_PRESETS)}, got {reward_preset!r}")
+            drift_weight, acc_weight, ctrl_weight = REWARD_PRESETS[reward_preset]
+        self.reward_preset = reward_preset
         self.drift_weight = _nonnegative("drift_weight", drift_weight)
         self.acc_weight = _nonnegative("acc_weight", acc_weight)
         self.ctrl_weight = _nonnegative("ctrl_weight", ctrl_weight)
-        self.drift_ref = _positive("drift_ratio_ref", drift_ratio_ref) * np.asarray(self.structure.heights, float)
+        self.drift_ref_ratio = _positive("drift_ratio_ref", drift_ratio_ref)
+        self.drift_ref = self.drift_ref_ratio * np.asarray(self.structure.heights, float)
         self.acc_ref = _positive("acc_ref", acc_ref)
 
-        self.action_space = spaces.Box(-1.0, 1.0, (n,), dtype=np.float64)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (self.obs_dim,), dtype=np.float64)
+        self.obs_scale = self._obs_scale()
+        self.obs_scale.setflags(write=False)
+        self.action_space = spaces.Box(-1.0, 1.0, (n,), dtype=np.float32)
+        bound = self._obs_bound_si() / self.obs_scale
+        self.observation_space = spaces.Box(-bound, bound, (self.obs_dim,), dtype=np.float64)
 
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
@@ -315,7 +375,9 @@ class ShearFrameEnv(gymnasium.Env):
         unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(map(str, unknown))}; accepted: {', '.join(RESET_OPTIONS)}")
-        s = {**self._defaults, **options}
+        s = {**self._defaults, **self._spec_settings(options), **options}
+        s.pop("spec", None)
+        s.pop("distribution", None)
         s["scale"] = _number("scale", s["scale"])
         if not math.isfinite(s["scale"]):
             raise ValueError(f"scale must be finite, got {s['scale']!r}")
@@ -345,6 +407,69 @@ class ShearFrameEnv(gymnasium.Env):
                     raise ValueError(f"{key} must be {self.n} finite values (m or m/s), got {s[key]!r}")
                 s[key] = v
         return s
+
+    def base_spec(self) -> EpisodeSpec:
+        """The constructor's episode as an :class:`EpisodeSpec` (a GroundMotion record is named by its name)."""
+        d = self._defaults
+        rec = d["record"]
+        F = self.force_limit
+        return EpisodeSpec(
+            record=rec.name if isinstance(rec, GroundMotion) else str(rec), scale=d["scale"],
+            perturbation=d["perturbation"], which=d["perturbation_which"],
+            disturbance=d["disturbance"] is not False and d["disturbance"] is not None,
+            xi0=None if d["xi0"] is None else tuple(np.ravel(d["xi0"])), control_period=self.control_period,
+            timestep=self.timestep, force_ratio=None, force_limit=tuple(float(f) for f in F),
+            duration=d["duration"], tail=d["tail"],
+        )  # fmt: skip
+
+    def _spec_settings(self, options: dict) -> dict:
+        """Episode fields of ``options["spec"]`` or of a draw of the distribution (options, then constructor)."""
+        spec = options.get("spec")
+        dist = options.get("distribution", self.distribution)
+        if spec is None and dist is None:
+            return {}
+        if spec is None:
+            spec = EpisodeDistribution.from_options(dist, self.base_spec()).draw(self.np_random)
+        if not isinstance(spec, EpisodeSpec):
+            raise ValueError(f"reset option spec must be an EpisodeSpec, got {type(spec).__name__}")
+        F = spec.force_limits(self.structure)
+        if abs(spec.control_period - self.control_period) > 1e-12 or abs(spec.timestep - self.timestep) > 1e-15:
+            raise ValueError(f"episode spec: control period {spec.control_period} s and timestep {spec.timestep} s "
+                             f"must equal the env's ({self.control_period} s, {self.timestep} s)")  # fmt: skip
+        if F is None or not np.allclose(F, self.force_limit, rtol=1e-12):
+            raise ValueError(f"episode spec: its force limits {F} N must equal the env's {self.force_limit} N")
+        return {"record": spec.record, "scale": spec.scale, "duration": spec.duration, "tail": spec.tail,
+                "perturbation": spec.perturbation, "perturbation_which": spec.which,
+                "disturbance": spec.disturbance, "xi0": spec.xi0}  # fmt: skip
+
+    def _spec_of(self, s: dict) -> EpisodeSpec | None:
+        """The :class:`EpisodeSpec` of resolved settings ``s``; None when it has no name-only form
+        (a GroundMotion object or a custom Exosystem), i.e. ``compare`` could not replay it."""
+        if not isinstance(s["record"], (str, os.PathLike)) or isinstance(s["disturbance"], Exosystem):
+            return None
+        return self.base_spec().replace(
+            record=str(s["record"]), scale=s["scale"], duration=s["duration"], tail=s["tail"],
+            perturbation=s["perturbation"], which=s["perturbation_which"], disturbance=bool(s["disturbance"]),
+            xi0=None if s["xi0"] is None else tuple(np.ravel(s["xi0"])))  # fmt: skip
+
+    def _obs_scale(self) -> np.ndarray:
+        """Physical unit of each observation channel (ones for ``observation="si"``), see :data:`OBSERVATIONS`."""
+        n = self.n
+        parts = [np.ones(n), np.ones(n)]
+        if self.observation == "normalised":
+            H = np.cumsum(np.asarray(self.structure.heights, float))
+            d_ref = self.drift_ref_ratio * H
+            w1 = float(np.sqrt(np.min(np.linalg.eigvals(np.linalg.solve(self.structure.M, self.structure.K)).real)))
+            parts = [d_ref, w1 * d_ref]
+        acc = 1.0 if self.observation == "si" else self.acc_ref
+        parts += [np.full(int(self.obs_ground_acc), acc), np.full(n * int(self.obs_acc_abs), acc)]
+        return np.concatenate(parts)
+
+    def _obs_bound_si(self) -> np.ndarray:
+        n = self.n
+        lim = float(np.sum(self.structure.heights)) if self.divergence_limit is None else self.divergence_limit
+        return np.concatenate([np.full(n, 10 * lim), np.full(n, _VEL_BOUND),
+                               np.full(self.obs_dim - 2 * n, _ACC_BOUND)])  # fmt: skip
 
     def _exosystem(self, disturbance, xi0) -> Exosystem | None:
         if disturbance is False or disturbance is None:
@@ -380,7 +505,7 @@ class ShearFrameEnv(gymnasium.Env):
         if hit is not None:
             self._motions.move_to_end(key)
             return hit
-        motion = rec if isinstance(rec, GroundMotion) else load_record(rec)
+        motion = rec if isinstance(rec, GroundMotion) else load_motion(rec)
         if s["scale_to"] is not None:  # amplitude scaling to a target, then the factor ``scale`` on top
             motion = motion.scaled_to(s["scale_to"], T1=float(self.structure.modal().periods.max()))
         if s["scale"] != 1.0:
@@ -415,6 +540,8 @@ class ShearFrameEnv(gymnasium.Env):
         z = self._measure(d, d_dot)
         if np.any(self.obs_noise_std > 0):
             z = z + self.np_random.normal(0.0, 1.0, self.obs_dim) * self.obs_noise_std
+        if self.observation != "si":
+            z = z / self.obs_scale
         if self.obs_delay == 0:
             return z
         self._buffer.append(z)
@@ -429,6 +556,7 @@ class ShearFrameEnv(gymnasium.Env):
         self._active, self.sim = False, None  # a reset that fails below leaves no episode to step
         super().reset(seed=seed)
         s = self._episode_settings({} if options is None else options)
+        self.episode_spec = self._spec_of(s)
         sim = self._sim_for(s["perturbation"], s["perturbation_which"])
         a, name = self._ground(sim, s)
         self.sim = sim

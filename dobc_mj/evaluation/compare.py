@@ -2,7 +2,9 @@
 
 An *episode* is (record, scale, perturbation): the plant is the paper building perturbed as asked, shaken by
 the scaled record, with the exogenous disturbance ω0 of :func:`dobc_mj.model.disturbance.paper_exosystem` applied
-(unless turned off). Every controller runs every episode with its design on the **nominal** building, and
+(unless turned off). Every other setting — control period, actuator capacity, tail — is that of the shared
+:class:`dobc_mj.evaluation.episode.EpisodeSpec`, whose defaults are the Gymnasium env's: a policy trained on
+the env is scored here on the problem it was trained on. Every controller runs every episode with its design on the **nominal** building, and
 each episode is also run uncontrolled: that run is the reference the criteria J1–J6, J13 are normalised by
 (:func:`dobc_mj.evaluation.metrics.benchmark_criteria`). Episodes run in parallel processes; a task is a small picklable
 :class:`EpisodeTask` and the worker builds the plant, the record and the controller (by name) itself.
@@ -44,6 +46,7 @@ from dobc_mj.evaluation.metrics import (
     hysteretic_criteria,
     response_metrics,
 )
+from dobc_mj.evaluation.episode import DEFAULT_SPEC, EpisodeSpec
 
 __all__ = [
     "DEFAULT_RECORDS",
@@ -188,8 +191,11 @@ class EpisodeTask:
         Physics step.
     control_period : float or None, s
         Control period (None: the physics step).
-    force_limit : float or None, N
-        Actuator saturation.
+    force_limit : float, tuple or None, N
+        Actuator saturation (one value or one per storey); replaces ``force_ratio``.
+    force_ratio : float or None
+        Saturation per storey as a fraction of the storey's weight m_i g (None with no ``force_limit``:
+        unlimited).
     tail : float, s
         Free-vibration seconds appended to the record (zero ground acceleration) before scoring.
     criteria : FailureCriteria
@@ -197,19 +203,22 @@ class EpisodeTask:
     building : str
         Name in :data:`dobc_mj.model.structure.BUILDINGS` (``"paper"``, ``"paper-bilinear"``, …): the nominal
         plant; a hysteretic building adds J7–J10, the ductility demand and the damage class to the row.
+
+    The episode's defaults are those of :data:`~dobc_mj.evaluation.episode.DEFAULT_SPEC` (the env's).
     """
 
     controller: str | None
     record: str
     scale: float
     perturbation: Perturbation
-    duration: float | None = None
-    disturbance: bool = True
-    xi0: tuple | None = None
-    timestep: float = 1e-3
-    control_period: float | None = None
-    force_limit: float | None = None
-    tail: float = 0.0
+    duration: float | None = DEFAULT_SPEC.duration
+    disturbance: bool = DEFAULT_SPEC.disturbance
+    xi0: tuple | None = DEFAULT_SPEC.xi0
+    timestep: float = DEFAULT_SPEC.timestep
+    control_period: float | None = DEFAULT_SPEC.control_period
+    force_limit: float | tuple | None = DEFAULT_SPEC.force_limit
+    force_ratio: float | None = DEFAULT_SPEC.force_ratio
+    tail: float = DEFAULT_SPEC.tail
     criteria: FailureCriteria = DEFAULT_CRITERIA
     building: str = "paper"
 
@@ -217,6 +226,15 @@ class EpisodeTask:
     def episode(self) -> tuple:
         """The key shared by a controlled run and its uncontrolled reference."""
         return (self.record, self.scale, self.perturbation.label, self.building)
+
+    @property
+    def spec(self) -> EpisodeSpec:
+        """The :class:`~dobc_mj.evaluation.episode.EpisodeSpec` of this run."""
+        return EpisodeSpec(record=self.record, scale=self.scale, perturbation=self.perturbation.factor,
+                           which=self.perturbation.which, disturbance=self.disturbance, xi0=self.xi0,
+                           control_period=self.timestep if self.control_period is None else self.control_period,
+                           timestep=self.timestep, force_ratio=self.force_ratio, force_limit=self.force_limit,
+                           duration=self.duration, tail=self.tail)  # fmt: skip
 
     def reference(self) -> "EpisodeTask":
         """The uncontrolled run of the same episode."""
@@ -230,16 +248,8 @@ def _nominal(building: str = "paper"):
     return named_building(building)
 
 
-@functools.lru_cache(maxsize=16)
-def _motion(record: str, scale: float, duration: float | None):
-    from dobc_mj.model.ground_motion import load_record
-
-    motion = load_record(record)
-    if scale != 1.0:
-        motion = motion.scaled(scale)
-    if duration is not None:
-        motion = motion.truncated(duration)
-    return motion
+def _motion(record: str, scale: float, duration: float | None, tail: float = 0.0):
+    return DEFAULT_SPEC.replace(record=record, scale=scale, duration=duration, tail=tail).motion()
 
 
 def episode_motion(record: str, scale: float = 1.0, duration: float | None = None):
@@ -264,23 +274,22 @@ def run_episode(task: EpisodeTask) -> dict:
         ``metrics`` (ResponseMetrics or None), ``assessment`` (RunAssessment or None), ``wall_time`` (s,
         simulation only) and ``error`` (str or None).
     """
-    from dobc_mj.model.disturbance import paper_exosystem
     from dobc_mj.physics.simulation import ShearFrameSim
 
     start = time.perf_counter()
     try:
-        plant = task.perturbation.plant(_nominal(task.building))
-        motion = _motion(task.record, task.scale, task.duration)
-        record_end = motion.duration
-        if task.tail > 0:
-            motion = motion.with_tail(task.tail)
-        exo = paper_exosystem(None if task.xi0 is None else np.array(task.xi0)) if task.disturbance else None
+        spec = task.spec
+        nominal = _nominal(task.building)
+        plant = task.perturbation.plant(nominal)
+        motion = spec.motion()
+        record_end = motion.duration - spec.tail
         ctrl = None if task.controller is None else _controller(task.controller)
-        sim = ShearFrameSim(plant, timestep=task.timestep, force_limit=task.force_limit)
-        res = sim.run_record(motion, controller=ctrl, control_period=task.control_period, exosystem=exo)
+        limits = spec.force_limits(nominal)
+        sim = ShearFrameSim(plant, timestep=spec.timestep, force_limit=limits)
+        res = sim.run_record(motion, controller=ctrl, control_period=spec.control_period, exosystem=spec.exosystem())
         # The settling test needs the uncontrolled tail too: it is completed in _row, from the tail statistics.
-        assessment = classify_run(res, capacity=task.force_limit, criteria=task.criteria)
-        tail = tail_stats(res, record_end, task.criteria.settle_window) if task.tail > 0 and not res.diverged else None
+        assessment = classify_run(res, capacity=limits, criteria=task.criteria)
+        tail = tail_stats(res, record_end, task.criteria.settle_window) if spec.tail > 0 and not res.diverged else None
         out = {"metrics": response_metrics(res), "assessment": assessment, "tail": tail, "wall_time": res.wall_time,
                "error": None}  # fmt: skip
         if plant.hysteresis is not None:  # ductility, energy (J7–J10) from the storeys' equilibrium forces
@@ -296,7 +305,7 @@ def run_episode(task: EpisodeTask) -> dict:
 def _execute(tasks: list[EpisodeTask], executor, progress: bool) -> dict:
     """``{task: run_episode(task)}`` computed by ``executor`` (:mod:`dobc_mj.evaluation.executors`)."""
     # Longest records first so that the workers are not left waiting on one long episode at the end.
-    order = sorted(tasks, key=lambda k: -_motion(k.record, k.scale, k.duration).duration)
+    order = sorted(tasks, key=lambda k: -k.spec.motion().duration)
     results = executor.map(run_episode, order, desc="compare", unit="episode", progress=progress)
     return dict(zip(order, results))
 
@@ -397,9 +406,10 @@ def run_suite(
     *,
     disturbance: bool = True,
     xi0=None,
-    timestep: float = 1e-3,
-    control_period: float | None = None,
-    force_limit: float | None = None,
+    timestep: float = DEFAULT_SPEC.timestep,
+    control_period: float | None = DEFAULT_SPEC.control_period,
+    force_limit=DEFAULT_SPEC.force_limit,
+    force_ratio: float | None = DEFAULT_SPEC.force_ratio,
     backend=None,
     address: str | None = None,
     tail: float = DEFAULT_TAIL,
@@ -411,7 +421,8 @@ def run_suite(
     Parameters
     ----------
     controllers : sequence of str, optional
-        Names of :func:`controller_names` (default all). ``"uncontrolled"`` is scored from the reference
+        Names of :func:`controller_names` or ``PREFIX:ARGUMENT`` of a controller family, e.g.
+        ``"policy:runs/sac/policy.npz"`` (default all registered names). ``"uncontrolled"`` is scored from the reference
         run itself (J1–J6 = 1, J11 = J13 = 0).
     records : sequence of str
         Record names or paths (:func:`dobc_mj.model.ground_motion.load_record`).
@@ -431,9 +442,11 @@ def run_suite(
     xi0 : (4,) array_like, optional
         ξ(0) of the exosystem.
     timestep, control_period : float, s
-        Physics step and control period (default: the physics step).
-    force_limit : float, N, optional
-        Actuator saturation for every controller.
+        Physics step and control period (defaults: 1 ms and 5 ms, the episode spec's; None: the physics step).
+    force_limit : float or (n,) sequence, N, optional
+        Actuator saturation for every controller; replaces ``force_ratio``.
+    force_ratio : float or None
+        Saturation per storey as a fraction of its weight m_i g (default 0.5, the env's; None: unlimited).
     backend : str or Executor, optional
         Where the episodes run: a name of :func:`dobc_mj.evaluation.executors.backend_names` (default
         ``"local"``) or an open :class:`~dobc_mj.evaluation.executors.Executor` (kept open). The rows are
@@ -460,11 +473,13 @@ def run_suite(
         One row per controlled run with the keys :data:`ROW_FIELDS` (see the module docstring for
         ``status``). Order: controllers, records, scales, perturbations as given.
     """
+    from dobc_mj.control.registry import is_controller_name
+
     names = controller_names()
     controllers = list(dict.fromkeys(names if controllers is None else controllers))
     if not controllers:
         raise ValueError("no controller to compare")
-    unknown = [c for c in controllers if c not in names]
+    unknown = [c for c in controllers if not is_controller_name(c)]
     if unknown:
         raise ValueError(f"unknown controller(s) {', '.join(map(repr, unknown))}; expected some of {', '.join(names)}")
     records = list(dict.fromkeys(str(r) for r in records))
@@ -487,7 +502,12 @@ def run_suite(
             raise ValueError(f"control period {control_period} s must be a whole multiple of the timestep {h} s")
     for r in records:  # fail early (and in this process) on a bad record, scale or duration
         for s in scales:
-            _motion(r, s, None if duration is None else float(duration))
+            _motion(r, s, None if duration is None else float(duration), float(tail))
+    for c in controllers:  # fail early on a family name whose file does not load (e.g. a missing policy)
+        if ":" in c:
+            from dobc_mj.control.registry import make_controller
+
+            make_controller(c, _nominal())
     if not (math.isfinite(float(tail)) and float(tail) >= 0):
         raise ValueError(f"tail must be a number of seconds >= 0, got {tail!r}")
     if not isinstance(criteria, FailureCriteria):
@@ -496,9 +516,10 @@ def run_suite(
     common = dict(duration=None if duration is None else float(duration), disturbance=bool(disturbance),
                   xi0=None if xi0 is None else tuple(float(x) for x in np.ravel(xi0)), timestep=float(timestep),
                   control_period=None if control_period is None else float(control_period),
-                  force_limit=None if force_limit is None else float(force_limit), tail=float(tail),
-                  criteria=criteria, building=str(building))  # fmt: skip
+                  force_limit=_force_limit(force_limit), force_ratio=None if force_ratio is None else float(force_ratio),
+                  tail=float(tail), criteria=criteria, building=str(building))  # fmt: skip
     _nominal(str(building))  # fail early on an unknown building
+    EpisodeTask(None, records[0], scales[0], perts[0], **common).spec  # validates the settings before any run
     plan = [(c, EpisodeTask(c, r, s, p, **common)) for c in controllers for r in records for s in scales for p in perts]
     refs = {t.episode: t.reference() for _, t in plan}
     tasks = list(refs.values()) + [t for c, t in plan if c != "uncontrolled"]
@@ -514,6 +535,13 @@ def run_suite(
         ref = results[refs[t.episode]]
         rows.append(_row(c, t, ref if c == "uncontrolled" else results[t], ref))
     return rows
+
+
+def _force_limit(value):
+    if value is None:
+        return None
+    F = np.ravel(np.asarray(value, float))
+    return float(F[0]) if F.size == 1 else tuple(float(x) for x in F)
 
 
 # ---------------------------------------------------------------------------------------------- reports

@@ -59,21 +59,25 @@ RAY_INSTALL_HINT = 'pip install "dobc-mj[ray]"  (or: pip install ".[ray]" in a c
 
 
 # ---------------------------------------------------------------------------------------------- set-up
-def _install_controllers(factories: dict) -> None:
-    """Worker set-up: the parent's user-registered controllers (spawned workers start clean)."""
+def _install_controllers(registrations: dict) -> None:
+    """Worker set-up: the parent's user-registered controllers and controller families (spawned workers start
+    clean)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle (no traceback per worker)
-    if not factories:
+    if not registrations:
         return  # nothing to import: a worker stays light until its first task
-    from dobc_mj.control.registry import register_controller
+    from dobc_mj.control.registry import register_controller, register_controller_family
 
-    for name, factory in factories.items():
+    for name, factory in registrations.get("controllers", {}).items():
         register_controller(name, factory, replace=True)
+    for prefix, loader in registrations.get("families", {}).items():
+        register_controller_family(prefix, loader, replace=True)
 
 
 def _user_factories() -> dict:
-    from dobc_mj.control.registry import registered_factories
+    from dobc_mj.control.registry import registered_factories, registered_families
 
-    return registered_factories()
+    controllers, families = registered_factories(), registered_families()
+    return {"controllers": controllers, "families": families} if controllers or families else {}
 
 
 _DONE_SETUPS: set[str] = set()
