@@ -61,7 +61,7 @@ class ShearFrameVectorEnv(VectorEnv):
             raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
         self.num_envs = N = int(num_envs)
         self.template = env = ShearFrameEnv(**kwargs)  # validates every argument; defines spaces and scales
-        self.n = n = env.n
+        self.n = env.n
         self.single_action_space, self.single_observation_space = env.action_space, env.observation_space
         self.action_space = batch_space(self.single_action_space, N)
         self.observation_space = batch_space(self.single_observation_space, N)
