@@ -744,6 +744,7 @@ def run_episode(
             diagnostics[key].append(np.asarray(val))
         action = U_req / F
         obs, reward, terminated, truncated, info = env.step(action)
+        controller.applied(np.array(info["U"], float))  # as the simulation does: observers see the applied force
         steps["action"].append(action)
         steps["U_requested"].append(U_req)
         steps["reward"].append(reward)
