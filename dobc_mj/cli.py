@@ -24,12 +24,15 @@ from dobc_mj.control.observer_design import (
     paper_observer_design,
 )
 from dobc_mj.control.registry import controller_names, make_controller
+from dobc_mj.evaluation.failures import DEFAULT_CRITERIA, FailureCriteria
 from dobc_mj.evaluation.compare import (
     DEFAULT_OUTPUT,
     DEFAULT_PERTURBATIONS,
     DEFAULT_RECORDS,
     PERTURBATION_PRESETS,
+    DEFAULT_TAIL,
     divergence_counts,
+    failure_counts,
     format_table,
     jsonable,
     parse_perturbation,
@@ -202,6 +205,13 @@ def _csv_list(text: str, what: str) -> list[str]:
     return items
 
 
+def _failure_criteria(args) -> FailureCriteria:
+    try:
+        return FailureCriteria(drift_ratio_limit=args.drift_limit / 100.0, request_share=args.request_share / 100.0)
+    except ValueError as exc:
+        raise ValueError(f"--drift-limit / --request-share: {exc}") from exc
+
+
 def _cmd_compare(args) -> int:
     names = controller_names()
     ctrls = names if args.controllers.strip().lower() == "all" else _csv_list(args.controllers, "controllers")
@@ -218,16 +228,18 @@ def _cmd_compare(args) -> int:
     rows = run_suite(ctrls, _csv_list(args.records, "records"), scales, perts, duration=args.duration,
                      workers=args.workers, progress=not args.no_progress, disturbance=not args.no_disturbance,
                      timestep=args.timestep, control_period=args.control_period,
-                     force_limit=args.force_limit)  # fmt: skip
+                     force_limit=args.force_limit, tail=args.tail, criteria=_failure_criteria(args))  # fmt: skip
     elapsed = time.perf_counter() - start
     paths = write_outputs(rows, args.output, figure=save_compare_figure)
     print(format_table(rows))
     counts = divergence_counts(rows)
-    print(f"\n{len(rows)} runs in {elapsed:.1f} s; divergences: {', '.join(f'{c} {n}' for c, n in counts.items())}")
+    fails = failure_counts(rows)
+    print(f"\n{len(rows)} runs in {elapsed:.1f} s; failures: "
+          + "; ".join(f"{c} {', '.join(f'{k} {n}' for k, n in f.items()) or 'none'}" for c, f in fails.items()))
     for kind, p in paths.items():
         print(f"wrote {p}  ({kind})")
     if args.json:
-        payload = {"rows": rows, "summary": summarize(rows), "divergences": counts,
+        payload = {"rows": rows, "summary": summarize(rows), "divergences": counts, "failures": fails,
                    "files": {k: str(v) for k, v in paths.items()}, "elapsed_s": elapsed}  # fmt: skip
         p = Path(args.json)
         p.parent.mkdir(parents=True, exist_ok=True)
@@ -265,6 +277,15 @@ def add_compare_parser(subparsers):
     p.add_argument("--timestep", type=float, default=1e-3, help="physics step, s (default 0.001)")
     p.add_argument("--control-period", type=float, default=None, help="control period, s (default: the physics step)")
     p.add_argument("--force-limit", type=float, default=None, help="actuator saturation, N (default none)")
+    p.add_argument("--tail", type=float, default=DEFAULT_TAIL,
+                   help=f"free-vibration seconds after each record; the response must decay (default {DEFAULT_TAIL:g}; "
+                        "0: no tail, no settling check)")  # fmt: skip
+    p.add_argument("--drift-limit", type=float, default=100 * DEFAULT_CRITERIA.drift_ratio_limit, metavar="PERCENT",
+                   help="peak drift ratio above which the linear model is invalid: the run is 'structural' "
+                        f"(default {100 * DEFAULT_CRITERIA.drift_ratio_limit:g} %%)")  # fmt: skip
+    p.add_argument("--request-share", type=float, default=100 * DEFAULT_CRITERIA.request_share, metavar="PERCENT",
+                   help="share of samples the commanded force may exceed the capacity before the run is "
+                        f"'controller request' (default {100 * DEFAULT_CRITERIA.request_share:g} %%)")  # fmt: skip
     p.add_argument("-o", "--output", default=DEFAULT_OUTPUT, help=f"output folder (default {DEFAULT_OUTPUT})")
     p.add_argument("--json", metavar="FILE", help="also write rows, summary and divergence counts as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -6,6 +6,8 @@ import math
 
 import pytest
 
+from dobc_mj.evaluation.failures import FailureCriteria
+
 from dobc_mj.cli import build_parser
 from dobc_mj.viz.figures import save_compare_figure
 from dobc_mj.evaluation.compare import (
@@ -72,7 +74,8 @@ def test_bad_suite_arguments_raise():
 @pytest.fixture(scope="module")
 def parallel_rows():
     """2 records truncated to 2 s × 2 controllers × (nominal, −25 % MCK), in 2 worker processes."""
-    return run_suite(CONTROLLERS, records=RECORDS, perturbations=PERTS, duration=2.0, workers=2, progress=False)
+    return run_suite(CONTROLLERS, records=RECORDS, perturbations=PERTS, duration=2.0, workers=2, progress=False,
+                     tail=0.0)  # the free-vibration tail is tested in test_failures.py
 
 
 def test_suite_rows(parallel_rows):
@@ -122,7 +125,7 @@ def test_cli_serial_equals_parallel(parallel_rows, tmp_path, capsys):
     """The CLI in one process: same episodes, bit-identical criteria; files and JSON written."""
     out, js = tmp_path / "cli", tmp_path / "rows.json"
     args = _parse(["--controllers", ",".join(CONTROLLERS), "--records", ",".join(RECORDS), "--perturbations",
-                   "nominal,-25%MCK", "--duration", "2", "--workers", "1", "-o", str(out), "--json", str(js),
+                   "nominal,-25%MCK", "--duration", "2", "--tail", "0", "--workers", "1", "-o", str(out), "--json", str(js),
                    "--no-progress"])  # fmt: skip
     assert args.func(args) == 0
     printed = capsys.readouterr().out
@@ -138,17 +141,22 @@ def test_cli_serial_equals_parallel(parallel_rows, tmp_path, capsys):
 def test_divergence_is_reported_not_raised(tmp_path):
     """El Centro × 100 drives the uncontrolled roof past the divergence limit (the building's 12 m height)."""
     rows = run_suite(["uncontrolled", "lqr"], records=("elcentro",), scales=(100.0,), perturbations=("nominal",),
-                     duration=6.0, workers=1, progress=False, disturbance=False)  # fmt: skip
+                     duration=6.0, workers=1, progress=False, disturbance=False, tail=0.0)  # fmt: skip
     unc, lqr = rows
-    assert unc["status"] == "diverged" and unc["diverged"] is True
-    assert all(unc[k] == math.inf for k in CRITERIA)
+    assert unc["status"] == "numerical" and unc["diverged"] is True
+    assert all(unc[k] is None for k in CRITERIA)  # a failed run is classified, never scored
     assert 0 < unc["diverged_at_s"] < 6.0 and 1 <= unc["diverged_storey"] <= 4 and "divergence limit" in unc["reason"]
-    # LQR stays bounded, but without a finite reference its criteria are undefined (NaN, flagged).
-    assert lqr["status"] == "reference diverged" and lqr["diverged"] is False
-    assert all(math.isnan(lqr[k]) for k in CRITERIA)
+    # LQR stays bounded but far beyond the linear model's drift limit: classified, not scored.
+    assert lqr["status"] == "structural" and lqr["diverged"] is False and lqr["reference_status"] == "numerical"
+    assert all(lqr[k] is None for k in CRITERIA)
     assert lqr["peak_drift_ratio"] > 0
     assert divergence_counts(rows) == {"uncontrolled": 1, "lqr": 0}
+    # Only the reference diverged, LQR within the drift limit: its criteria are undefined, flagged.
+    mild = run_suite(["lqr"], records=("elcentro",), scales=(100.0,), perturbations=("nominal",), duration=6.0,
+                     workers=1, progress=False, disturbance=False, tail=0.0,
+                     criteria=FailureCriteria(drift_ratio_limit=10.0))  # fmt: skip
+    assert mild[0]["status"] == "reference diverged" and all(mild[0][k] is None for k in CRITERIA)
     paths = write_outputs(rows, tmp_path)
     table = _read_csv(paths["csv"])
-    assert table[0]["J1"] == "inf" and table[1]["J1"] == "nan"
-    assert "diverged at" in paths["markdown"].read_text()
+    assert table[0]["J1"] == "" and table[1]["J1"] == ""
+    assert "numerical at" in paths["markdown"].read_text()

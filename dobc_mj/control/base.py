@@ -4,6 +4,11 @@ A controller is sampled once per control period ``dt``: at t_k it receives the m
 (displacement and velocity relative to the ground) and returns the storey forces U_k, which the plant holds
 (zero-order hold) until t_{k+1}. Controllers with internal state (observers) advance it at each call using
 what they saw and applied at the previous call.
+
+What was applied is not always what was asked: an actuator clips at its capacity (and, with a device model,
+lags or delays). After every control period the simulation calls :meth:`Controller.applied` with the force
+the actuators actually delivered, so that observer-based controllers feed their observers with it and not
+with their own request.
 """
 
 from __future__ import annotations
@@ -64,6 +69,14 @@ class Controller(abc.ABC):
     @abc.abstractmethod
     def __call__(self, t: float, d: np.ndarray, d_dot: np.ndarray) -> np.ndarray:
         """Storey forces U (n,), N, for the measured ``d`` (n,) m and ``d_dot`` (n,) m/s at time ``t`` s."""
+
+    def applied(self, U_applied: np.ndarray) -> None:
+        """The storey forces (n,) N the actuators delivered over the period that followed the last call.
+
+        Called by the simulation after clipping, once per control period, before the next call. The default
+        ignores it (a memoryless law does not care); controllers with an observer use it as the observer's
+        input instead of their commanded U.
+        """
 
     def diagnostics(self) -> dict[str, np.ndarray]:
         """Internal signals of the last call (e.g. ``"s"``, ``"omega0_hat"``), for logging. Copies."""

@@ -503,8 +503,9 @@ class DOBCLQRController(_StateFeedback):
 
     ω̂0 = V ξ̂ comes from the reduced-order observer (6)–(7) (:class:`dobc_mj.control.observer.DisturbanceObserver`)
     built on the nominal (A, B) at the control period. On the first call after :meth:`reset` the observer is
-    initialised with the measured x0; on later calls it is advanced with the measured x_k and the force
-    U_{k−1} held over the last period, and ω̂0(t_k) is subtracted.
+    initialised with the measured x0; on later calls it is advanced with the measured x_k and the force held
+    over the last period (U_{k−1}, or what :meth:`applied` reported the actuators delivered), and ω̂0(t_k) is
+    subtracted.
 
     Parameters
     ----------
@@ -578,7 +579,15 @@ class DOBCLQRController(_StateFeedback):
             self._observer_dt = self.dt
         self._U_fb = np.zeros(self.n)
         self._omega0_hat = np.zeros(self.n)
+        self._U_held = self._U
         self._started = False
+
+    def applied(self, U_applied) -> None:
+        """The plant held ``U_applied`` (n,) N over the last period: the observer's next input."""
+        U = np.array(U_applied, dtype=float).reshape(-1)
+        if U.shape != (self.n,) or not np.all(np.isfinite(U)):
+            raise ValueError(f"U_applied must be {self.n} finite forces in N, got {U_applied!r}")
+        self._U_held = U
 
     def __call__(self, t, d, d_dot):
         if self._observer is None:
@@ -586,12 +595,12 @@ class DOBCLQRController(_StateFeedback):
         self._U_fb = self._feedback(d, d_dot)
         x = np.concatenate((d, d_dot))  # a fresh array: the observer may keep it
         if self._started:
-            self._omega0_hat = self._observer.update(x, self._U)
+            self._omega0_hat = self._observer.update(x, self._U_held)
         else:
             self._observer.reset(x)
             self._omega0_hat = self._observer.omega0_hat
             self._started = True
-        self._U = self._U_fb - self._omega0_hat
+        self._U = self._U_held = self._U_fb - self._omega0_hat
         return self._U.copy()
 
     def diagnostics(self):

@@ -288,8 +288,8 @@ class TSMCController(Controller):
     -----
     Per call at t_k with x_k = [d_k; ḋ_k]: on the first call after :meth:`reset` the observer is reset
     with x_0; on later calls it is first advanced with ``update(x_k, U_{k−1})`` (the force held over the
-    last period), then ω̂0(t_k) is read and U_k = (14). If the plant applied something other than U_{k−1}
-    (actuator saturation), report it with :meth:`notify_applied` before the next call.
+    last period), then ω̂0(t_k) is read and U_k = (14). The force held over the last period is U_{k−1} unless
+    :meth:`applied` reported what the actuators delivered instead (the simulation does, after clipping).
 
     The per-call path uses precomputed diagonals and in-place elementwise numpy on n-vectors: about 8–12 µs
     per call without an observer and 13–19 µs with the paper's observer (n = 4, measured on the dev box).
@@ -359,12 +359,14 @@ class TSMCController(Controller):
         self._U = np.zeros(self.n)
         self._U_held = self._U
 
-    def notify_applied(self, U_applied) -> None:
-        """Tell the observer that the plant held ``U_applied`` (n,) N instead of the last returned U."""
+    def applied(self, U_applied) -> None:
+        """The plant held ``U_applied`` (n,) N over the last period: the observer's next input."""
         U = np.array(U_applied, dtype=float).reshape(-1)
         if U.shape != (self.n,) or not np.all(np.isfinite(U)):
             raise ValueError(f"U_applied must be {self.n} finite forces in N, got {U_applied!r}")
         self._U_held = U
+
+    notify_applied = applied  # the earlier name
 
     def __call__(self, t, d, d_dot):
         n = self.n
@@ -446,7 +448,8 @@ class TSMCController(Controller):
             obs.reset(x, state[: obs.q])
         U = np.array(last["U"], dtype=float)
         self._started = bool(started)
-        self._x, self._s, self._w, self._U, self._U_held = x, last["s"].copy(), last["omega0_hat"].copy(), U, U
+        self._x, self._s, self._w, self._U = x, last["s"].copy(), last["omega0_hat"].copy(), U
+        self._U_held = np.array(state[len(state) - self.n :], dtype=float)  # the kernel keeps the applied force
 
     def compiled_diagnostics(self, d: np.ndarray, d_dot: np.ndarray, rows: dict[str, np.ndarray]) -> dict:
         parts = tsmc_control(d, d_dot, rows["omega0_hat"], self.structure, self.gains)
@@ -461,7 +464,7 @@ class TSMCController(Controller):
 
     def diagnostics(self) -> dict[str, np.ndarray]:
         """Signals of the last call, copies: ``s`` (m), ``U``, ``U0``, ``U1``, ``U2``, ``omega0_hat`` (N), and
-        ``xi_hat`` with an observer. ``U`` is the commanded force (not a value given to :meth:`notify_applied`).
+        ``xi_hat`` with an observer. ``U`` is the commanded force (not a value given to :meth:`applied`).
         """
         if self._x is None:
             return {}
@@ -803,6 +806,11 @@ class BatchTSMC:
             self._z = np.zeros((self.nsim, self._HT.shape[0]))
         self._started = False
         self.s = self.U = self.omega0_hat = self.xi_hat = None
+        self._U_held = None
+
+    def applied(self, U_applied: np.ndarray) -> None:
+        """The forces (nsim, n) N the plants held over the last period: the observers' next input."""
+        self._U_held = np.array(U_applied, dtype=float)
 
     def __call__(self, d: np.ndarray, d_dot: np.ndarray) -> np.ndarray:
         """U (nsim, n) N for the measured d, ḋ (nsim, n) at t_k (the observer first advanced to t_k)."""
@@ -812,7 +820,7 @@ class BatchTSMC:
             q, z = self.q, self._z
             if self._started:
                 z[:, q + 2 * n : q + 4 * n] = x
-                z[:, q + 4 * n :] = self.U
+                z[:, q + 4 * n :] = self.U if self._U_held is None else self._U_held
                 z[:, :q] = z @ self._HT
             else:
                 z[:, :q] = 0.0
@@ -832,4 +840,5 @@ class BatchTSMC:
         U = x @ self._CKT
         U -= a
         self.s, self.U, self.omega0_hat = s, U, w
+        self._U_held = None
         return U

@@ -7,15 +7,20 @@ each episode is also run uncontrolled: that run is the reference the criteria J1
 (:func:`dobc_mj.evaluation.metrics.benchmark_criteria`). Episodes run in parallel processes; a task is a small picklable
 :class:`EpisodeTask` and the worker builds the plant, the record and the controller (by name) itself.
 
-A run that diverges does not stop the suite: its row has ``status == "diverged"``, every J is ``inf`` and the
-divergence time, storey and reason are reported. A numerical failure raised inside an episode (ValueError,
-ArithmeticError, RuntimeError) gives ``status == "error"`` and J = NaN; an uncontrolled reference that
-diverged gives ``status == "reference diverged"`` and J = NaN for the controlled runs of that episode.
+Every run is classified by :func:`dobc_mj.evaluation.failures.classify_run` (after a free-vibration tail
+appended to the record, default 10 s): a run that failed has ``status`` = its failure class (``"numerical"``
+— it was stopped —, ``"structural"``, ``"not settling"``, ``"controller request"``), the class's time and
+detail in ``failure_at_s`` / ``reason``, and **no criteria** (every J is None): it is reported, never scored. A
+failure raised inside an episode (ValueError, ArithmeticError, RuntimeError) gives ``status == "error"``; an
+uncontrolled reference that was stopped gives ``status == "reference diverged"`` for the controlled runs of
+that episode (J None). A reference that is valid numerically but beyond the linear model's drift limit still
+normalises the criteria (as in the benchmarks); the row's ``reference_status`` says so.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import functools
 import math
 import multiprocessing
@@ -28,7 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
+from dobc_mj.evaluation.failures import (DEFAULT_CRITERIA, FailureCriteria, RunAssessment, classify_run,
+                                         settling_failure, tail_stats)
 from dobc_mj.evaluation.metrics import CRITERIA, ResponseMetrics, benchmark_criteria, response_metrics
+from dobc_mj.model.units import G
 
 __all__ = [
     "DEFAULT_RECORDS",
@@ -41,7 +49,10 @@ __all__ = [
     "controller_names",
     "run_suite",
     "divergence_counts",
+    "failure_counts",
     "summarize",
+    "DEFAULT_TAIL",
+    "FAILED_STATUSES",
     "format_table",
     "write_outputs",
     "jsonable",
@@ -49,6 +60,10 @@ __all__ = [
 
 #: The four classic far- and near-field records of the structural-control benchmarks.
 DEFAULT_RECORDS = ("elcentro", "hachinohe", "northridge", "kobe")
+#: Default free-vibration tail appended to every record, s (the response must decay: see failures.py).
+DEFAULT_TAIL = 10.0
+#: Labels of ``status`` for a run that completed but is not a valid result, or was stopped.
+FAILED_STATUSES = ("numerical", "structural", "not settling", "controller request")
 #: Default output folder of the CLI.
 DEFAULT_OUTPUT = "./dobc-mj-output/compare"
 
@@ -173,6 +188,10 @@ class EpisodeTask:
         Control period (None: the physics step).
     force_limit : float or None, N
         Actuator saturation.
+    tail : float, s
+        Free-vibration seconds appended to the record (zero ground acceleration) before scoring.
+    criteria : FailureCriteria
+        Thresholds of the failure classes.
     """
 
     controller: str | None
@@ -185,6 +204,8 @@ class EpisodeTask:
     timestep: float = 1e-3
     control_period: float | None = None
     force_limit: float | None = None
+    tail: float = 0.0
+    criteria: FailureCriteria = DEFAULT_CRITERIA
 
     @property
     def episode(self) -> tuple:
@@ -193,8 +214,7 @@ class EpisodeTask:
 
     def reference(self) -> "EpisodeTask":
         """The uncontrolled run of the same episode."""
-        return EpisodeTask(None, self.record, self.scale, self.perturbation, self.duration, self.disturbance,
-                           self.xi0, self.timestep, self.control_period, self.force_limit)
+        return dataclasses.replace(self, controller=None)
 
 
 @functools.lru_cache(maxsize=None)
@@ -230,7 +250,8 @@ def run_episode(task: EpisodeTask) -> dict:
     Returns
     -------
     dict
-        ``metrics`` (ResponseMetrics or None), ``wall_time`` (s, simulation only) and ``error`` (str or None).
+        ``metrics`` (ResponseMetrics or None), ``assessment`` (RunAssessment or None), ``wall_time`` (s,
+        simulation only) and ``error`` (str or None).
     """
     from dobc_mj.model.disturbance import paper_exosystem
     from dobc_mj.physics.simulation import ShearFrameSim
@@ -239,13 +260,21 @@ def run_episode(task: EpisodeTask) -> dict:
     try:
         plant = task.perturbation.plant(_nominal())
         motion = _motion(task.record, task.scale, task.duration)
+        record_end = motion.duration
+        if task.tail > 0:
+            motion = motion.with_tail(task.tail)
         exo = paper_exosystem(None if task.xi0 is None else np.array(task.xi0)) if task.disturbance else None
         ctrl = None if task.controller is None else _controller(task.controller)
         sim = ShearFrameSim(plant, timestep=task.timestep, force_limit=task.force_limit)
         res = sim.run_record(motion, controller=ctrl, control_period=task.control_period, exosystem=exo)
-        return {"metrics": response_metrics(res), "wall_time": res.wall_time, "error": None}
+        # The settling test needs the uncontrolled tail too: it is completed in _row, from the tail statistics.
+        assessment = classify_run(res, capacity=task.force_limit, criteria=task.criteria)
+        tail = tail_stats(res, record_end, task.criteria.settle_window) if task.tail > 0 and not res.diverged else None
+        return {"metrics": response_metrics(res), "assessment": assessment, "tail": tail, "wall_time": res.wall_time,
+                "error": None}  # fmt: skip
     except (ValueError, ArithmeticError, RuntimeError) as exc:  # numerical failure: report, do not stop the suite
-        return {"metrics": None, "wall_time": time.perf_counter() - start, "error": f"{type(exc).__name__}: {exc}"}
+        return {"metrics": None, "assessment": None, "tail": None, "wall_time": time.perf_counter() - start,
+                "error": f"{type(exc).__name__}: {exc}"}  # fmt: skip
 
 
 def _execute(tasks: list[EpisodeTask], workers: int, progress: bool) -> dict:
@@ -275,9 +304,9 @@ def _execute(tasks: list[EpisodeTask], workers: int, progress: bool) -> dict:
 
 #: Columns of a result row, in table order.
 ROW_FIELDS = (
-    "controller", "record", "scale", "perturbation", "factor", "which", "duration_s", "disturbance",
+    "controller", "record", "scale", "perturbation", "factor", "which", "duration_s", "tail_s", "disturbance",
     *CRITERIA,
-    "status", "diverged", "diverged_at_s", "diverged_storey", "reason",
+    "status", "failure_at_s", "failures", "reference_status", "diverged", "diverged_at_s", "diverged_storey", "reason",
     "peak_drift_ratio", "peak_acc_abs", "peak_inertial_base_shear", "peak_force", "peak_power", "wall_time_s",
 )  # fmt: skip
 
@@ -287,35 +316,46 @@ def _row(name: str, task: EpisodeTask, out: dict, ref: dict) -> dict:
     m: ResponseMetrics | None = out["metrics"]
     row = {
         "controller": name, "record": task.record, "scale": float(task.scale), "perturbation": p.label,
-        "factor": p.factor, "which": p.which, "duration_s": None, "disturbance": bool(task.disturbance),
+        "factor": p.factor, "which": p.which, "duration_s": None, "tail_s": float(task.tail),
+        "disturbance": bool(task.disturbance),
     }  # fmt: skip
-    nan, inf = float("nan"), float("inf")
-    J = dict.fromkeys(CRITERIA, nan)
+    J = dict.fromkeys(CRITERIA)
     div = {"diverged": False, "diverged_at_s": None, "diverged_storey": None, "reason": None}
+    a: RunAssessment | None = out.get("assessment")
+    ref_a: RunAssessment | None = ref.get("assessment")
+    if a is not None and out is not ref:  # the uncontrolled run is the yardstick of the settling test
+        a = a.with_failure(settling_failure(out.get("tail"), task.criteria, ref.get("tail")))
+    fail = {"failure_at_s": None, "failures": None,
+            "reference_status": None if ref_a is None else ref_a.label}  # fmt: skip
     peaks = dict.fromkeys(("peak_drift_ratio", "peak_acc_abs", "peak_inertial_base_shear", "peak_force", "peak_power"))
     if m is None:
         status, div["reason"] = "error", out["error"]
     else:
         ref_m = ref["metrics"]
-        row["duration_s"] = ref_m.duration if ref_m is not None and not ref_m.diverged else m.duration
+        row["duration_s"] = (ref_m.duration if ref_m is not None and not ref_m.diverged else m.duration) - task.tail
         peaks.update(
             peak_drift_ratio=float(np.max(m.peak_drift_ratio)), peak_acc_abs=float(np.max(m.peak_acc_abs)),
             peak_inertial_base_shear=m.peak_inertial_base_shear, peak_force=float(np.max(m.peak_U)),
             peak_power=m.peak_power,
         )  # fmt: skip
         if m.diverged:
-            status = "diverged"
-            J = dict.fromkeys(CRITERIA, inf)
             d = m.divergence
             div.update(diverged=True, diverged_at_s=float(d.time), diverged_storey=int(d.storey), reason=d.reason)
+        if a is not None and not a.ok:  # classified, never scored
+            status = a.label
+            fail.update(failure_at_s=a.primary.time, failures=str(a))
+            div["reason"] = a.primary.detail
         elif ref["metrics"] is None:
             status, div["reason"] = "error", f"uncontrolled reference failed: {ref['error']}"
         elif ref["metrics"].diverged:
             status, div["reason"] = "reference diverged", f"uncontrolled reference {ref['metrics'].divergence}"
         else:
             status = "ok"
-            J = {k: float(v) for k, v in benchmark_criteria(m, ref["metrics"]).as_dict().items()}
-    return row | J | {"status": status} | div | peaks | {"wall_time_s": float(out["wall_time"])}
+            if ref_a is not None and not ref_a.ok:
+                div["reason"] = f"uncontrolled reference: {ref_a}"
+            W = float(np.sum(np.diag(_nominal().M))) * G  # the nominal building's weight, as the benchmarks
+            J = {k: float(v) for k, v in benchmark_criteria(m, ref["metrics"], weight=W).as_dict().items()}
+    return row | J | {"status": status} | fail | div | peaks | {"wall_time_s": float(out["wall_time"])}
 
 
 def run_suite(
@@ -332,6 +372,8 @@ def run_suite(
     timestep: float = 1e-3,
     control_period: float | None = None,
     force_limit: float | None = None,
+    tail: float = DEFAULT_TAIL,
+    criteria: FailureCriteria = DEFAULT_CRITERIA,
 ) -> list[dict]:
     """Run every (controller × record × scale × perturbation) episode and its uncontrolled reference.
 
@@ -360,6 +402,11 @@ def run_suite(
         Physics step and control period (default: the physics step).
     force_limit : float, N, optional
         Actuator saturation for every controller.
+    tail : float, s
+        Free-vibration tail appended to every record (default :data:`DEFAULT_TAIL`; 0: none, and no settling
+        check). The criteria's RMS windows include it, as the benchmarks' evaluation windows do.
+    criteria : FailureCriteria
+        Failure thresholds (drift-ratio validity limit, request share, settling test).
 
     Notes
     -----
@@ -400,11 +447,16 @@ def run_suite(
     for r in records:  # fail early (and in this process) on a bad record, scale or duration
         for s in scales:
             _motion(r, s, None if duration is None else float(duration))
+    if not (math.isfinite(float(tail)) and float(tail) >= 0):
+        raise ValueError(f"tail must be a number of seconds >= 0, got {tail!r}")
+    if not isinstance(criteria, FailureCriteria):
+        raise ValueError(f"criteria must be a FailureCriteria, got {type(criteria).__name__}")
     workers = max(1, int(os.cpu_count() or 1) if workers is None else int(workers))
     common = dict(duration=None if duration is None else float(duration), disturbance=bool(disturbance),
                   xi0=None if xi0 is None else tuple(float(x) for x in np.ravel(xi0)), timestep=float(timestep),
                   control_period=None if control_period is None else float(control_period),
-                  force_limit=None if force_limit is None else float(force_limit))  # fmt: skip
+                  force_limit=None if force_limit is None else float(force_limit), tail=float(tail),
+                  criteria=criteria)  # fmt: skip
     plan = [(c, EpisodeTask(c, r, s, p, **common)) for c in controllers for r in records for s in scales for p in perts]
     refs = {t.episode: t.reference() for _, t in plan}
     tasks = list(refs.values()) + [t for c, t in plan if c != "uncontrolled"]
@@ -418,28 +470,48 @@ def run_suite(
 
 # ---------------------------------------------------------------------------------------------- reports
 def divergence_counts(rows: list[dict]) -> dict[str, int]:
-    """Number of diverged runs per controller (every controller of ``rows`` appears, possibly with 0)."""
+    """Number of runs stopped (numerically diverged) per controller (every controller appears, possibly 0)."""
     out: dict[str, int] = {}
     for r in rows:
-        out[r["controller"]] = out.get(r["controller"], 0) + (r["status"] == "diverged")
+        out[r["controller"]] = out.get(r["controller"], 0) + bool(r["diverged"])
     return out
 
 
-def summarize(rows: list[dict]) -> list[dict]:
-    """Per controller: episode counts and, as in the benchmarks, the worst (max) of each J.
+def failure_counts(rows: list[dict]) -> dict[str, dict[str, int]]:
+    """Per controller, the number of runs of each failure class (only the classes that occurred)."""
+    out: dict[str, dict[str, int]] = {}
+    for r in rows:
+        mine = out.setdefault(r["controller"], {})
+        if r["status"] != "ok":
+            mine[r["status"]] = mine.get(r["status"], 0) + 1
+    return out
 
-    The max runs over the episodes with ``status == "ok"``; diverged and failed runs are counted
-    separately (``diverged``, ``errors``). A J is None when no episode of the controller finished.
+
+def _failure_label(counts: dict[str, int]) -> str:
+    """``"structural ×2, numerical ×1"``: the classes, most severe first."""
+    order = {k: i for i, k in enumerate(FAILED_STATUSES + ("reference diverged", "error"))}
+    return ", ".join(f"{k} ×{n}" for k, n in sorted(counts.items(), key=lambda kv: order.get(kv[0], 99)))
+
+
+def summarize(rows: list[dict]) -> list[dict]:
+    """Per controller: episode counts and, as in the benchmarks, the worst (max) of each J over *all* episodes.
+
+    A failed, stopped or errored episode dominates the worst case: as soon as one episode of a controller is
+    not ``ok``, its ``max_J*`` are ``inf`` and ``worst`` names the failures (e.g. ``"structural ×2"``);
+    otherwise ``worst`` is ``"ok"`` and ``max_J*`` the max over the episodes.
     """
     out = []
     for name in dict.fromkeys(r["controller"] for r in rows):
         mine = [r for r in rows if r["controller"] == name]
         ok = [r for r in mine if r["status"] == "ok"]
+        counts = failure_counts(mine)[name]
         s = {"controller": name, "episodes": len(mine), "ok": len(ok),
-             "diverged": sum(r["status"] == "diverged" for r in mine),
-             "errors": sum(r["status"] in ("error", "reference diverged") for r in mine)}  # fmt: skip
+             "diverged": sum(bool(r["diverged"]) for r in mine),
+             "failed": sum(r["status"] in FAILED_STATUSES for r in mine),
+             "errors": sum(r["status"] in ("error", "reference diverged") for r in mine),
+             "worst": _failure_label(counts) if counts else "ok"}  # fmt: skip
         for k in CRITERIA:
-            s[f"max_{k}"] = max((r[k] for r in ok), default=None)
+            s[f"max_{k}"] = float("inf") if counts else max((r[k] for r in ok), default=None)
         out.append(s)
     return out
 
@@ -469,17 +541,24 @@ def format_table(rows: list[dict], *, summary: bool = True) -> str:
     parts = []
     if summary:
         summ = summarize(rows)
-        header = ["controller", "episodes", "diverged", "errors"] + [f"max {k}" for k in CRITERIA]
-        parts.append(_markdown(header, [[s["controller"], s["episodes"], s["diverged"], s["errors"]]
-                                        + [s[f"max_{k}"] for k in CRITERIA] for s in summ]))  # fmt: skip
+        header = ["controller", "episodes", "ok", "worst"] + [f"max {k}" for k in CRITERIA]
+        body = []
+        for s in summ:  # a failed episode dominates: the worst case is the failure, not a number
+            js = [s[f"max_{k}"] if s["worst"] == "ok" else "—" for k in CRITERIA]
+            body.append([s["controller"], s["episodes"], s["ok"], s["worst"], *js])
+        parts.append(_markdown(header, body))
     header = ["controller", "record", "scale", "perturbation", *CRITERIA, "status", "wall s"]
     body = []
     for r in rows:
         status = r["status"]
-        if status == "diverged":
-            status = f"diverged at {r['diverged_at_s']:.3f} s, storey {r['diverged_storey']}"
-        body.append([r["controller"], r["record"], r["scale"], r["perturbation"], *(r[k] for k in CRITERIA),
-                     status, r["wall_time_s"]])  # fmt: skip
+        if status != "ok":
+            at = r["failure_at_s"] if r["failure_at_s"] is not None else r["diverged_at_s"]
+            status = f"{status}{'' if at is None else f' at {at:.2f} s'}: {r['reason']}"
+        elif r["reference_status"] not in (None, "ok"):
+            status = f"ok (uncontrolled: {r['reference_status']})"
+        js = [r[k] if r["status"] == "ok" else f"*{r['status']}*" for k in CRITERIA]
+        body.append([r["controller"], r["record"], r["scale"], r["perturbation"], *js, status,
+                     r["wall_time_s"]])  # fmt: skip
     parts.append(_markdown(header, body))
     return "\n\n".join(parts)
 
@@ -517,11 +596,13 @@ def write_outputs(rows: list[dict], folder, figure=None) -> dict[str, Path]:
         "# Controller comparison: ASCE benchmark criteria",
         "",
         "Criteria as defined in docs/criteria.md (Ohtori et al. 2004): J1–J6 normalised by the uncontrolled run "
-        "of the same episode (J < 1: response reduced), J11 peak force / W, J13 peak power / (ḋ_max,unc · W). "
-        "A diverged run has J = inf.",
+        "of the same episode (J < 1: response reduced), J11 peak force / W, J13 peak power / (ḋ_max,unc · W), "
+        "W the nominal building's weight. A failed run (numerical, structural, not settling, controller "
+        "request: docs/criteria.md) is reported by its class, never scored; a failed episode dominates the "
+        "worst case of the summary.",
         "",
-        f"Exogenous disturbance ω0: {'on' if r0['disturbance'] else 'off'}. "
-        f"Divergences per controller: {', '.join(f'{c} {n}' for c, n in counts.items())}.",
+        f"Exogenous disturbance ω0: {'on' if r0['disturbance'] else 'off'}; free-vibration tail {r0['tail_s']:g} s. "
+        f"Runs stopped per controller: {', '.join(f'{c} {n}' for c, n in counts.items())}.",
         "",
         format_table(rows),
         "",

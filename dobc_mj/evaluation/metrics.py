@@ -17,7 +17,8 @@ J11   peak control force                                        max_{t,l} |f_l(t
 J13   peak control power                                        max_t Σ_l |f_l(t) ḋ_l(t)| / (ḋ^max W)
 ====  ========================================================  =====================================
 
-‖y‖ = sqrt(1/t_f ∫₀^{t_f} y² dt) (trapezoidal rule on the samples), W = Σ m_i g the building weight, ḋ^max the
+‖y‖ = sqrt(1/t_f ∫₀^{t_f} y² dt) (trapezoidal rule on the samples), W = Σ m_i g the *nominal* building's weight
+(``benchmark_criteria(..., weight=)``; a perturbed plant is still scored against it), ḋ^max the
 peak storey velocity relative to the ground of the uncontrolled run. The actuators of this testbed push each
 storey against the ground, so the power of actuator l is f_l ḋ_l with ḋ_l the storey velocity *relative to the
 ground* (the benchmarks' actuators sit between floors and use the inter-storey velocity). The formulas and
@@ -286,7 +287,7 @@ def _metrics(x) -> ResponseMetrics:
     return x if isinstance(x, ResponseMetrics) else response_metrics(x)
 
 
-def benchmark_criteria(run, reference) -> BenchmarkCriteria:
+def benchmark_criteria(run, reference, *, weight: float | None = None) -> BenchmarkCriteria:
     """J1–J6, J11, J13 of ``run`` normalised by ``reference``, the uncontrolled run of the same episode.
 
     Parameters
@@ -294,6 +295,10 @@ def benchmark_criteria(run, reference) -> BenchmarkCriteria:
     run, reference : SimResult, ResponseMetrics or similar (see :func:`response_metrics`)
         The reference must not have diverged and must describe the same plant (masses, heights) over the
         same duration (unless ``run`` diverged, which ends it early).
+    weight : float, N, optional
+        W of J11 and J13: the seismic weight of the *nominal* building, as in the benchmarks (a perturbed
+        plant is scored against the building the devices were sized for). Default: the simulated plant's
+        (correct for a nominal run; pass the nominal weight when the plant is perturbed).
 
     Returns
     -------
@@ -326,6 +331,9 @@ def benchmark_criteria(run, reference) -> BenchmarkCriteria:
         if not (np.isfinite(value) and value > 0):
             raise ValueError(f"the uncontrolled reference has {what} = {value!r}: cannot normalise by it")
     v_max = ref["peak storey velocity"]
+    W = c.weight if weight is None else float(weight)
+    if not (np.isfinite(W) and W > 0):
+        raise ValueError(f"weight must be a positive force in N, got {weight!r}")
     return BenchmarkCriteria(
         J1=float(np.max(c.peak_drift_ratio)) / ref["peak inter-storey drift ratio"],
         J2=float(np.max(c.peak_acc_abs)) / ref["peak absolute acceleration"],
@@ -333,8 +341,8 @@ def benchmark_criteria(run, reference) -> BenchmarkCriteria:
         J4=float(np.max(c.rms_drift_ratio)) / ref["RMS inter-storey drift ratio"],
         J5=float(np.max(c.rms_acc_abs)) / ref["RMS absolute acceleration"],
         J6=c.rms_inertial_base_shear / ref["RMS inertial base shear"],
-        J11=float(np.max(c.peak_U)) / c.weight,
-        J13=c.peak_power / (v_max * c.weight),
+        J11=float(np.max(c.peak_U)) / W,
+        J13=c.peak_power / (v_max * W),
     )
 
 

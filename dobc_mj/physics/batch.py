@@ -105,7 +105,7 @@ def run_batch(plants, ground_acc, controller, *, exosystem=None, control_period=
         U = law(d, v)
         # the divergence rule's guard on every row (MuJoCo's warnings are per simulation and not exposed by
         # the batch: a non-finite state shows here at the next period)
-        bad = ~(np.abs(d).max(axis=1) <= limit) | ~(np.abs(U).max(axis=1) <= MAX_FORCE)
+        bad = ~(np.abs(d).max(axis=1) <= limit) | ~(np.abs(np.minimum(np.maximum(U, lo), hi)).max(axis=1) <= MAX_FORCE)
         if (bad & alive).any():  # those stop here; their rows keep their last state
             alive &= ~bad
             ids = np.flatnonzero(alive)
@@ -123,6 +123,7 @@ def run_batch(plants, ground_acc, controller, *, exosystem=None, control_period=
             if j == 0:
                 Acc[:, k] = sens[:, lay.acc_adr]
                 Ua[:, k] = afrc[:, uid]
+        law.applied(Ua[:, k])  # the observers' input is what the actuators delivered (Controller.applied)
     else:
         D[:, nctrl], Dv[:, nctrl] = qpos[:, qadr], qvel[:, vadr]
     wall = time.perf_counter() - start

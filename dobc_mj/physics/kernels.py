@@ -370,7 +370,9 @@ def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
             for z in range(ckp[i], ckp[i + 1]):
                 acc += ckv[z] * x[cki[z]]
             U[i] = acc - (ma[i] + w[i])
-            if not abs(U[i]) <= max_force:
+            # as ShearFrameSim.check: a request beyond a finite capacity is clipped, not a divergence
+            u = min(max(U[i], lo[i]), hi[i])
+            if not (np.isfinite(U[i]) and abs(u) <= max_force):
                 bad = True
         if bad:
             return k  # nothing committed: Python redoes period k and reports the divergence
@@ -381,8 +383,6 @@ def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
                 dxi[k, r] = xi[r]
         for j in range(nx):
             st[q + j] = x[j]
-        for i in range(n):
-            st[q + nx + i] = U[i]
         ist[0] = 1
         # record the state at t_k and the controller's signals
         for i in range(n):
@@ -400,6 +400,7 @@ def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
             odr[k, i] = smp[n + i]
             oU[k, i] = smp[2 * n + i]
             ow[k, i] = smp[3 * n + i]
+            st[q + nx + i] = smp[2 * n + i]  # the observer's next input: the force applied (Controller.applied)
         oga[k] = smp[4 * n]
     return k1
 

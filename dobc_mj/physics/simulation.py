@@ -248,6 +248,8 @@ class SimResult:
     base_shear : (N,) N — force in the structural elements attached to the ground (springs + dampers);
         see also :attr:`inertial_base_shear`
     U : (N, n) N — control force applied by the actuators over [t_k, t_k+1) (after force limits)
+    U_request : (N, n) N or None — the force the controller commanded at t_k (before force limits; zero
+        uncontrolled)
     omega0 : (N, n) N — exogenous disturbance applied
     ground_acc, ground_vel, ground_disp : (N,) — the moving base (m/s², m/s, m)
     diagnostics : dict of (N, ...) arrays — the controller's internal signals (``s``, ``omega0_hat``, …)
@@ -268,6 +270,7 @@ class SimResult:
     ground_acc: np.ndarray
     ground_vel: np.ndarray
     ground_disp: np.ndarray
+    U_request: np.ndarray | None = None
     diagnostics: dict = field(default_factory=dict)
     divergence: Divergence | None = None
     controller: str = "uncontrolled"
@@ -493,9 +496,11 @@ class ShearFrameSim:
                          float(out[6 * n + 3]), divergence)  # fmt: skip
 
     def check(self, U=None) -> Divergence | None:
-        """A :class:`Divergence` if the current state (or the requested force ``U``) has run away."""
+        """A :class:`Divergence` if the current state (or the force ``U`` requested, once clipped to the
+        actuators' capacity: a request beyond a finite capacity is not a divergence) has run away."""
+        Uap = None if U is None else self.clip_force(np.asarray(U, float))
         return divergence_of(self.time, self.data.qpos[self.layout.qadr], self.data.warning.number,
-                             self.divergence_limit, U)  # fmt: skip
+                             self.divergence_limit, Uap)  # fmt: skip
 
     # ------------------------------------------------------------------ runs
     def run(
@@ -534,7 +539,7 @@ class ShearFrameSim:
 
     def _alloc(self, N):
         n = self.n
-        return {k: np.zeros((N, n)) for k in ("d", "d_dot", "acc_abs", "drift", "U", "omega0")} | {
+        return {k: np.zeros((N, n)) for k in ("d", "d_dot", "acc_abs", "drift", "U", "U_request", "omega0")} | {
             k: np.zeros(N) for k in ("ground_disp", "ground_vel", "ground_acc")
         }
 
@@ -635,7 +640,7 @@ class ShearFrameSim:
                 U = controller(k * self.control_period, dk, vk)
             Ua = None if U is None else np.asarray(U, float)
             # the rule only when its guard fires (it returns None otherwise): the same result, cheaper
-            if kern.needs_check(dk, limit) or (Ua is not None and not np.abs(Ua).max() <= MAX_FORCE):
+            if kern.needs_check(dk, limit) or (Ua is not None and not np.abs(self.clip_force(Ua)).max() <= MAX_FORCE):
                 divergence = self.check(U)
                 if divergence is not None:
                     N = k
@@ -651,6 +656,9 @@ class ShearFrameSim:
                 raise ValueError(f"{name} returned forces of shape {Ua.shape}, expected ({self.n},)")
             self._record_sample(k, out, kern.advance(self.episode, k, Ua))
             self.k += 1
+            if controller is not None:
+                out["U_request"][k] = Ua
+                controller.applied(out["U"][k].copy())  # what the actuators delivered, for observers
             if bar is not None:
                 bar.update(1)
         else:
@@ -659,6 +667,7 @@ class ShearFrameSim:
                 self._final_sample(nctrl, out)
                 if controller is not None:  # the controller's view of the final state, for the logs
                     U = controller(nctrl * self.control_period, d.qpos[lay.qadr], d.qvel[lay.vadr])
+                    out["U_request"][nctrl] = U
                     for key, val in controller.diagnostics().items():
                         if key in diagnostics:
                             diagnostics[key][nctrl] = val
@@ -691,6 +700,7 @@ class ShearFrameSim:
             if kd < k1:
                 break
         self.k = k
+        out["U_request"][:k] = rows["U"][:k]
         if k > 0:  # leave the controller, and the logs, as its own calls would have
             last = {key: arr[k - 1].copy() for key, arr in rows.items()}
             last["x"] = np.concatenate((out["d"][k - 1], out["d_dot"][k - 1]))

@@ -167,7 +167,7 @@ def compare_figure(rows: list[dict]) -> Figure:
                     ax.bar(x, base[0], width, color=colors[j % len(colors)])
                 if multi and vals:
                     ax.plot([x, x], [min(vals), max(vals)], color="k", lw=1)
-                if any(r["status"] == "diverged" for r in sel):
+                if any(r["status"] not in ("ok", "error", "reference diverged") for r in sel):  # failed runs
                     ax.plot(x, 0.96, "x", color="red", ms=8, mew=2, transform=trans, clip_on=False)
         pos = [v for v in finite if v > 0]
         if pos and max(pos) / min(pos) > 50:
@@ -182,7 +182,7 @@ def compare_figure(rows: list[dict]) -> Figure:
     note = f"bars: {base_pert}, scale {base_scale:g}"
     if multi:
         note += "; whiskers: range over perturbations and scales"
-    fig.suptitle(f"ASCE benchmark criteria (J < 1: response reduced vs uncontrolled). {note}; red x: diverged run")
+    fig.suptitle(f"ASCE benchmark criteria (J < 1: response reduced vs uncontrolled). {note}; red x: failed run (class in compare.md)")
     return fig
 
 
