@@ -59,6 +59,8 @@ def building_xml(
     timestep: float = 1e-3,
     integrator: str = "RK4",
     force_limit: float | np.ndarray | None = None,
+    devices=None,
+    sensors=None,
 ) -> str:
     """MJCF text of ``structure`` standing on a moving ground.
 
@@ -73,6 +75,13 @@ def building_xml(
     integrator : {"RK4", "Euler", "implicit", "implicitfast"}
     force_limit : float or (n,) array_like, N, optional
         Actuator force limits |u_i| ≤ limit (``forcerange``); None for unlimited.
+    devices : ActuatorSpec, optional
+        The actuators (:class:`dobc_mj.model.devices.ActuatorSpec`: capacity, lag, delay, placement). None:
+        the paper's ideal ground-reacting motors (the file is then exactly the one without this argument).
+        Not together with ``force_limit``.
+    sensors : SensorSpec, optional
+        Delay and sampling of the measurement sensors ``meas_*`` (:class:`dobc_mj.model.devices.SensorSpec`),
+        added beside the undelayed ones the simulation records. None: none added.
 
     Raises
     ------
@@ -93,6 +102,14 @@ def building_xml(
             raise ValueError(f"force_limit must be positive and finite, got {force_limit!r}")
     if not timestep > 0:
         raise ValueError(f"timestep must be positive, got {timestep}")
+    if devices is not None:
+        if force_limit is not None:
+            raise ValueError("give the capacity either as force_limit or in devices (ActuatorSpec.capacity), not both")
+        devices.check(timestep)
+        if devices.ideal:
+            devices = None
+    if sensors is not None:
+        sensors.check(timestep)
     if integrator not in {"RK4", "Euler", "implicit", "implicitfast"}:
         raise ValueError(f"unknown integrator {integrator!r}")
 
@@ -167,6 +184,8 @@ def building_xml(
             lines.append(
                 f'        <geom name="column_{i + 1}_{c + 1}" class="column" fromto="{x} {y} {_num(-SLAB_THICK)} {x} {y} {hz}"/>'
             )
+        if devices is not None and devices.placement == "amd" and i == n - 1:
+            lines += _amd_body_lines(devices, float(masses.sum()))
         lines.append("      </body>")
     lines += ["    </body>", "  </worldbody>", "", "  <tendon>"]
     lines.append('    <fixed name="drift_1">')
@@ -189,11 +208,14 @@ def building_xml(
     lines.append(
         f'    <general name="ground_drive" joint="ground_joint" dyntype="integrator" gainprm="{_num(armature + ground_mass)}"/>'
     )
-    for i in range(n):
-        fr = ""
-        if force_limit is not None:
-            fr = f' forcerange="{_num(-limits[i])} {_num(limits[i])}"'
-        lines.append(f'    <motor name="u_{i + 1}" class="storey_motor" joint="x_{i + 1}"{fr}/>')
+    if devices is None:
+        for i in range(n):
+            fr = ""
+            if force_limit is not None:
+                fr = f' forcerange="{_num(-limits[i])} {_num(limits[i])}"'
+            lines.append(f'    <motor name="u_{i + 1}" class="storey_motor" joint="x_{i + 1}"{fr}/>')
+    else:
+        lines += _device_actuator_lines(n, devices, timestep, integrator)
     lines += ["  </actuator>", "", "  <sensor>"]
     lines.append('    <jointpos name="ground_disp" joint="ground_joint"/>')
     lines.append('    <jointvel name="ground_vel" joint="ground_joint"/>')
@@ -206,10 +228,80 @@ def building_xml(
         lines.append(f'    <accelerometer name="acc_{i + 1}" site="site_{i + 1}"/>')
     for i in range(n):
         lines.append(f'    <tendonpos name="drift_{i + 1}" tendon="drift_{i + 1}"/>')
+    if devices is not None and devices.placement == "amd":
+        lines += ['    <jointpos name="amd_disp" joint="amd_joint"/>', '    <jointvel name="amd_vel" joint="amd_joint"/>']
+    if sensors is not None:
+        lines += _measurement_sensor_lines(n, sensors, timestep)
     lines += ["  </sensor>", "", "  <keyframe>"]
-    lines.append(f'    <key name="rest" qpos="{" ".join(["0"] * (n + 1))}"/>')
+    nq = n + 1 + (devices is not None and devices.placement == "amd")
+    lines.append(f'    <key name="rest" qpos="{" ".join(["0"] * nq)}"/>')
     lines += ["  </keyframe>", "</mujoco>", ""]
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------- devices, sensors
+def _amd_body_lines(devices, building_mass: float) -> list[str]:
+    """The active mass damper: a body on its own slide joint on the roof (inside ``storey_n``)."""
+    m_a = devices.amd_mass_ratio * building_mass
+    attrs = ""
+    if devices.amd_frequency is not None:
+        w = 2 * np.pi * devices.amd_frequency
+        attrs += f' stiffness="{_num(m_a * w * w)}"'
+        if devices.amd_damping_ratio > 0:
+            attrs += f' damping="{_num(2 * devices.amd_damping_ratio * m_a * w)}"'
+    if devices.stroke is not None:
+        attrs += f' range="{_num(-devices.stroke)} {_num(devices.stroke)}" limited="true"'
+    return [
+        f'        <body name="amd" pos="0 0 {_num(2 * SLAB_THICK)}">',
+        f'          <joint name="amd_joint"{attrs}/>',
+        f'          <geom name="amd_mass" size="1 1 {_num(SLAB_THICK)}" mass="{_num(m_a)}" rgba="0.8 0.3 0.2 1"/>',
+        '          <site name="amd_site"/>',
+        "        </body>",
+    ]
+
+
+def _device_actuator_lines(n: int, devices, timestep: float, integrator: str) -> list[str]:
+    """``u_i`` (ground / inter-storey) or ``u_amd``, with capacity, first-order lag and delay."""
+    attrs = ""
+    if devices.capacity is not None:
+        c = _num(devices.capacity)
+        attrs += f' ctrlrange="-{c} {c}" forcerange="-{c} {c}"'  # the command saturates, and so does the force
+    k = devices.delay_steps(timestep)
+    if k:
+        attrs += f' delay="{_num(devices.delay)}" nsample="{k}"'
+    if devices.time_constant is not None:
+        # filterexact is exact under Euler but wrong under RK4 (its activation is off by ~1e-2 of a step
+        # response at h/τ = 0.05, checked); "filter" under RK4 is RK4's own (1 − r^j, |r − e^(−h/τ)| ~ (h/τ)⁵/120)
+        dyn = "filterexact" if integrator in ("Euler",) else "filter"
+        kind = f'general dyntype="{dyn}" dynprm="{_num(devices.time_constant)}" gainprm="1"'
+    else:
+        kind = 'motor gear="1"'
+    if devices.placement == "ground":
+        targets = [(f"u_{i + 1}", f'joint="x_{i + 1}"') for i in range(n)]
+    elif devices.placement == "interstorey":
+        targets = [(f"u_{i + 1}", f'tendon="drift_{i + 1}"') for i in range(n)]
+    else:
+        targets = [("u_amd", 'joint="amd_joint"')]
+    return [f'    <{kind} name="{name}" {target}{attrs}/>' for name, target in targets]
+
+
+def _measurement_sensor_lines(n: int, sensors, timestep: float) -> list[str]:
+    """``meas_*``: the instruments a controller reads, with MuJoCo's delay and sampling interval."""
+    kd, ki = sensors.delay_steps(timestep), sensors.interval_steps(timestep)
+    attrs = ""
+    if kd or ki:
+        # the buffer must reach back `delay`; with an interval, samples are `interval` apart
+        nsample = max(1, int(np.ceil(kd / ki)) + 1 if ki else kd)
+        attrs += f' nsample="{nsample}"'
+        if kd:
+            attrs += f' delay="{_num(sensors.delay)}"'
+        if ki:
+            attrs += f' interval="{_num(sensors.interval)}"'
+    lines = [f'    <accelerometer name="meas_ground_acc" site="ground_site"{attrs}/>']
+    lines += [f'    <accelerometer name="meas_acc_{i + 1}" site="site_{i + 1}"{attrs}/>' for i in range(n)]
+    lines += [f'    <jointpos name="meas_d_{i + 1}" joint="x_{i + 1}"{attrs}/>' for i in range(n)]
+    lines += [f'    <jointvel name="meas_v_{i + 1}" joint="x_{i + 1}"{attrs}/>' for i in range(n)]
+    return lines
 
 
 def scene_xml(model_file: str = PAPER_MODEL_FILE, n: int = 4, total_height: float = 12.0) -> str:
