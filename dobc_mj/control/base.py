@@ -59,6 +59,10 @@ class Controller(abc.ABC):
 
     n: int
     name: str = "controller"
+    #: Sensor readings the controller needs before each call (e.g. ``("acc_abs",)``), delivered to
+    #: :meth:`measure`. Empty (the default): full-state feedback — the call's ``d``, ``ḋ`` are the true,
+    #: noiseless storey state, and nothing else is read.
+    wants: tuple[str, ...] = ()
 
     def reset(self, dt: float) -> None:
         """Forget all internal state before an episode sampled every ``dt`` seconds."""
@@ -69,6 +73,15 @@ class Controller(abc.ABC):
     @abc.abstractmethod
     def __call__(self, t: float, d: np.ndarray, d_dot: np.ndarray) -> np.ndarray:
         """Storey forces U (n,), N, for the measured ``d`` (n,) m and ``d_dot`` (n,) m/s at time ``t`` s."""
+
+    def measure(self, readings: dict[str, np.ndarray]) -> None:
+        """The sensor readings at t_k named in :attr:`wants`, given just before the call at t_k.
+
+        Keys: ``"acc_abs"`` (n,) m/s² (absolute floor accelerometers ``acc_i``), ``"ground_acc"`` (1,) m/s²,
+        ``"d"`` (n,) m and ``"v"`` (n,) m/s (relative displacement / velocity sensors), as the instruments
+        give them: with their delay, sampling interval and noise (:class:`dobc_mj.model.devices.SensorSpec`).
+        The accelerations are those with the force of the last period still applied.
+        """
 
     def applied(self, U_applied: np.ndarray) -> None:
         """The storey forces (n,) N the actuators delivered over the period that followed the last call.

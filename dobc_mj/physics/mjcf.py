@@ -296,7 +296,10 @@ def _measurement_sensor_lines(n: int, sensors, timestep: float) -> list[str]:
         if kd:
             attrs += f' delay="{_num(sensors.delay)}"'
         if ki:
-            attrs += f' interval="{_num(sensors.interval)}"'
+            # MuJoCo samples at the first step whose (accumulated, floating-point) time reaches k·period: a
+            # period shortened by 1e-9 of itself keeps the samples on the steps k·period/h for any record
+            # shorter than ~1e5 periods (its offset k·period·1e-9 stays far below half a step).
+            attrs += f' interval="{_num(sensors.interval * (1 - 1e-9))}"'
     lines = [f'    <accelerometer name="meas_ground_acc" site="ground_site"{attrs}/>']
     lines += [f'    <accelerometer name="meas_acc_{i + 1}" site="site_{i + 1}"{attrs}/>' for i in range(n)]
     lines += [f'    <jointpos name="meas_d_{i + 1}" joint="x_{i + 1}"{attrs}/>' for i in range(n)]

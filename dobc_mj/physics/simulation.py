@@ -250,6 +250,7 @@ class SimResult:
     U : (N, n) N — control force applied by the actuators over [t_k, t_k+1) (after force limits)
     U_request : (N, n) N or None — the force the controller commanded at t_k (before force limits; zero
         uncontrolled)
+    measurements : dict of (N, ...) arrays — the sensor readings a controller asked for (``Controller.wants``)
     omega0 : (N, n) N — exogenous disturbance applied
     ground_acc, ground_vel, ground_disp : (N,) — the moving base (m/s², m/s, m)
     diagnostics : dict of (N, ...) arrays — the controller's internal signals (``s``, ``omega0_hat``, …)
@@ -271,6 +272,7 @@ class SimResult:
     ground_vel: np.ndarray
     ground_disp: np.ndarray
     U_request: np.ndarray | None = None
+    measurements: dict = field(default_factory=dict)
     diagnostics: dict = field(default_factory=dict)
     divergence: Divergence | None = None
     controller: str = "uncontrolled"
@@ -434,6 +436,7 @@ class ShearFrameSim:
         """
         self.episode = ep = EpisodeInput.build(ground_acc, self.h, control_period, exosystem, self.n)
         self.k = 0
+        self._rng = np.random.default_rng(None if self.sensors is None else self.sensors.seed)  # sensor noise
         self.reset(ep.a[0], d0, d_dot0)
         return ep.nctrl
 
@@ -470,6 +473,39 @@ class ShearFrameSim:
         if self._T is None:
             return np.clip(U, lo, hi)
         return self._S @ np.clip(self._T @ U, lo, hi)
+
+    #: Reading name → (sensor names with ``{i}`` for the storey, or one name).
+    READINGS = {"acc_abs": "acc_{i}", "ground_acc": "ground_acc", "d": "d_{i}", "v": "v_{i}"}
+
+    def measure(self, names) -> dict[str, np.ndarray]:
+        """The sensor readings ``names`` (keys of :data:`READINGS`) at the current time t_k, as the
+        instruments give them: the ``meas_*`` sensors (delay, interval of :attr:`sensors`) when the model
+        has them, plus the testbed's seeded Gaussian noise. A forward pass; nothing is stepped."""
+        m, d = self.model, self.data
+        mujoco.mj_forward(m, d)
+        out = {}
+        spec = self.sensors
+        noise = {"acc_abs": "noise_acc", "ground_acc": "noise_acc", "d": "noise_disp", "v": "noise_vel"}
+        for name in names:
+            pattern = self.READINGS.get(name)
+            if pattern is None:
+                raise ValueError(f"unknown reading {name!r}; expected one of {', '.join(self.READINGS)}")
+            sensors = [pattern.format(i=i + 1) for i in range(self.n)] if "{i}" in pattern else [pattern]
+            adr = [self._sensor_adr(s) for s in sensors]
+            y = d.sensordata[adr].copy()
+            std = 0.0 if spec is None else getattr(spec, noise[name])
+            if std > 0:
+                y += self._rng.normal(0.0, std, y.shape)
+            out[name] = y
+        return out
+
+    def _sensor_adr(self, name: str) -> int:
+        m = self.model
+        try:
+            s = m.sensor(f"meas_{name}")
+        except KeyError:
+            s = m.sensor(name)
+        return int(m.sensor_adr[s.id])
 
     def device_command(self, U):
         """The actuators' commands f (n,) N that realise the net storey forces ``U`` (n,) N (``u_i``'s ctrl)."""
@@ -654,11 +690,20 @@ class ShearFrameSim:
         divergence = None
         N = nctrl + 1
         U = None
-        k0 = self._run_compiled(controller, out, diagnostics, bar)
+        wants = tuple(getattr(controller, "wants", ()) or ())
+        k0 = 0 if wants else self._run_compiled(controller, out, diagnostics, bar)
         limit = self.divergence_limit
+        meas = {}
         for k in range(k0, nctrl):
             dk = d.qpos[lay.qadr]
             vk = d.qvel[lay.vadr]
+            if wants:  # output feedback: the controller reads its instruments first
+                y = self.measure(wants)
+                for key, val in y.items():
+                    if key not in meas:
+                        meas[key] = np.zeros((nctrl + 1,) + val.shape)
+                    meas[key][k] = val
+                controller.measure(y)
             if controller is not None:
                 U = controller(k * self.control_period, dk, vk)
             Ua = None if U is None else np.asarray(U, float)
@@ -691,6 +736,11 @@ class ShearFrameSim:
             if divergence is None:
                 self._final_sample(nctrl, out)
                 if controller is not None:  # the controller's view of the final state, for the logs
+                    if wants:
+                        y = self.measure(wants)
+                        for key, val in y.items():
+                            meas[key][nctrl] = val
+                        controller.measure(y)
                     U = controller(nctrl * self.control_period, d.qpos[lay.qadr], d.qvel[lay.vadr])
                     out["U_request"][nctrl] = U
                     for key, val in controller.diagnostics().items():
@@ -700,7 +750,9 @@ class ShearFrameSim:
                 N = nctrl
         if bar is not None:
             bar.close()
-        return self._finish(out, N, diagnostics, divergence, name)
+        res = self._finish(out, N, diagnostics, divergence, name)
+        res.measurements = {key: val[:N] for key, val in meas.items()}
+        return res
 
     def _run_compiled(self, controller, out, diagnostics, bar) -> int:
         """Run what a compiled kernel can of the episode (a controller offering a
