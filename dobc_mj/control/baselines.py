@@ -44,6 +44,7 @@ __all__ = [
     "LQRController",
     "HinfStateFeedback",
     "DOBCLQRController",
+    "LQGController",
 ]
 
 #: Standard gravity, m/s². The H∞ excitation channel is ω1 in g.
@@ -608,3 +609,80 @@ class DOBCLQRController(_StateFeedback):
         if self._observer is not None and self._started:
             out["xi_hat"] = np.array(self._observer.xi_hat, dtype=float)
         return out
+
+
+class LQGController(Controller):
+    """LQG with absolute-acceleration feedback: the ASCE benchmarks' sample controller (H2/LQG).
+
+    The LQR gain of :class:`LQRController` (same weights) acts on the state estimated by a Kalman filter
+    from the absolute floor accelerometers ``acc_i`` (:func:`dobc_mj.control.estimation.design_acceleration_kalman`).
+    It does **not** use the true state: :attr:`wants` = ``("acc_abs",)`` and the simulation delivers the
+    readings (with the instruments' delay, sampling and noise) through :meth:`measure`; the ``d``, ``ḋ``
+    arguments of the call are ignored. The filter is advanced with the force the actuators applied
+    (:meth:`applied`).
+
+    Parameters
+    ----------
+    structure : Structure
+        Nominal model (LQR and filter).
+    Q, R : optional
+        LQR weights, see :class:`LQRController`.
+    ground_acc_std, acc_noise_std : float, m/s²
+        The filter's noise model (process: ground acceleration; measurement: accelerometers).
+    """
+
+    name = "lqg"
+    wants = ("acc_abs",)
+
+    def __init__(self, structure: Structure, Q=None, R=None, *, ground_acc_std: float = 1.0,
+                 acc_noise_std: float = 0.05):  # fmt: skip
+        self.structure = structure
+        self.n = structure.n
+        self.design = design_lqr(structure, Q, R)
+        self._K = np.ascontiguousarray(self.design.K)
+        self._noise = (float(ground_acc_std), float(acc_noise_std))
+        self._kalman = None
+        self._y = None
+        self._U = np.zeros(self.n)
+        self._U_held = np.zeros(self.n)
+        self._started = False
+
+    def reset(self, dt: float) -> None:
+        from dobc_mj.control.estimation import KalmanEstimator, design_acceleration_kalman
+
+        super().reset(dt)
+        if self._kalman is None or self._kalman.design.dt != self.dt:
+            self.kalman_design = design_acceleration_kalman(self.structure, self.dt, ground_acc_std=self._noise[0],
+                                                            acc_noise_std=self._noise[1])  # fmt: skip
+            self._kalman = KalmanEstimator(self.kalman_design)
+        self._kalman.reset()
+        self._y = None
+        self._U = np.zeros(self.n)
+        self._U_held = np.zeros(self.n)
+        self._started = False
+
+    def measure(self, readings) -> None:
+        y = np.asarray(readings["acc_abs"], dtype=float)
+        if y.shape != (self.n,):
+            raise ValueError(f"{self.name}: acc_abs must have shape ({self.n},), got {y.shape}")
+        self._y = y
+
+    def applied(self, U_applied) -> None:
+        self._U_held = np.array(U_applied, dtype=float).reshape(-1)
+
+    def __call__(self, t, d, d_dot):
+        if self._kalman is None:
+            raise ValueError(f"{self.name}: call reset(dt) before the first control call")
+        if self._y is None:
+            raise ValueError(f"{self.name} reads the accelerometers: run it in a simulation that honours "
+                             "Controller.wants (ShearFrameSim does), or call measure() before each call")
+        if self._started:
+            self._kalman.predict(self._U_held)
+        self._started = True
+        x_hat = self._kalman.update(self._y, self._U_held)
+        self._y = None  # a reading is used once
+        self._U = self._U_held = -(self._K @ x_hat)
+        return self._U.copy()
+
+    def diagnostics(self):
+        return {"U": self._U.copy(), "x_hat": self._kalman.x_hat if self._kalman is not None else np.zeros(2 * self.n)}

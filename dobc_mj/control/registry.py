@@ -135,6 +135,12 @@ def _lqr(structure, **_):
     return LQRController(structure)
 
 
+def _lqg(structure, **_):
+    from dobc_mj.control.baselines import LQGController
+
+    return LQGController(structure)
+
+
 def _hinf(structure, **_):
     from dobc_mj.control.baselines import HinfStateFeedback
 
@@ -160,6 +166,6 @@ def _dobc_lqr(structure, *, observer="paper", **_):
 
 
 for _name, _factory in (("uncontrolled", _uncontrolled), ("lqr", _lqr), ("hinf", _hinf), ("tsmc", _tsmc),
-                        ("dobc-tsmc", _dobc_tsmc), ("dobc-lqr", _dobc_lqr)):  # fmt: skip
+                        ("dobc-tsmc", _dobc_tsmc), ("dobc-lqr", _dobc_lqr), ("lqg", _lqg)):  # fmt: skip
     register_controller(_name, _factory)
     _BUILTIN.add(_name)

@@ -484,20 +484,27 @@ class ShearFrameSim:
         m, d = self.model, self.data
         mujoco.mj_forward(m, d)
         out = {}
-        spec = self.sensors
-        noise = {"acc_abs": "noise_acc", "ground_acc": "noise_acc", "d": "noise_disp", "v": "noise_vel"}
         for name in names:
-            pattern = self.READINGS.get(name)
-            if pattern is None:
-                raise ValueError(f"unknown reading {name!r}; expected one of {', '.join(self.READINGS)}")
-            sensors = [pattern.format(i=i + 1) for i in range(self.n)] if "{i}" in pattern else [pattern]
-            adr = [self._sensor_adr(s) for s in sensors]
-            y = d.sensordata[adr].copy()
-            std = 0.0 if spec is None else getattr(spec, noise[name])
+            adr, std = self._reading(name)
+            y = d.sensordata[adr]  # a copy (fancy indexing)
             if std > 0:
                 y += self._rng.normal(0.0, std, y.shape)
             out[name] = y
         return out
+
+    def _reading(self, name: str) -> tuple[np.ndarray, float]:
+        """(sensordata addresses, noise std) of a reading, looked up by name once."""
+        cache = self.__dict__.setdefault("_readings", {})
+        hit = cache.get(name)
+        if hit is None:
+            pattern = self.READINGS.get(name)
+            if pattern is None:
+                raise ValueError(f"unknown reading {name!r}; expected one of {', '.join(self.READINGS)}")
+            sensors = [pattern.format(i=i + 1) for i in range(self.n)] if "{i}" in pattern else [pattern]
+            noise = {"acc_abs": "noise_acc", "ground_acc": "noise_acc", "d": "noise_disp", "v": "noise_vel"}[name]
+            std = 0.0 if self.sensors is None else float(getattr(self.sensors, noise))
+            hit = cache[name] = (np.array([self._sensor_adr(s) for s in sensors]), std)
+        return hit
 
     def _sensor_adr(self, name: str) -> int:
         m = self.model
