@@ -13,6 +13,8 @@ import os
 import re
 import sys
 import time
+
+import numpy as np
 from pathlib import Path
 
 from dobc_mj.control.observer_design import (
@@ -25,11 +27,13 @@ from dobc_mj.control.observer_design import (
 )
 from dobc_mj.control.registry import controller_names, make_controller
 from dobc_mj.evaluation.failures import DEFAULT_CRITERIA, FailureCriteria
+from dobc_mj.model.units import G
 from dobc_mj.evaluation.compare import (
     DEFAULT_OUTPUT,
     DEFAULT_PERTURBATIONS,
     DEFAULT_RECORDS,
     PERTURBATION_PRESETS,
+    PROTOCOLS,
     DEFAULT_TAIL,
     divergence_counts,
     failure_counts,
@@ -212,9 +216,43 @@ def _failure_criteria(args) -> FailureCriteria:
         raise ValueError(f"--drift-limit / --request-share: {exc}") from exc
 
 
+def _devices_and_sensors(args, protocol):
+    """(ActuatorSpec or None, SensorSpec or None) from the device/sensor options (and a protocol's defaults)."""
+    from dobc_mj.model.devices import ActuatorSpec, SensorSpec
+
+    if args.capacity is not None and args.capacity_ratio is not None:
+        raise ValueError("--capacity and --capacity-ratio: give one of them")
+    if args.force_limit is not None and (args.capacity is not None or args.capacity_ratio is not None
+                                         or protocol is not None):  # fmt: skip
+        raise ValueError("--force-limit: give the capacity with --capacity/--capacity-ratio (or the protocol's)")
+    W = float(np.sum(np.diag(paper_building().M))) * G
+    capacity = args.capacity
+    if args.capacity_ratio is not None:
+        capacity = args.capacity_ratio * W
+    placement = args.placement
+    if protocol is not None:
+        capacity = protocol.capacity_ratio * W if capacity is None else capacity
+        placement = placement or protocol.placement
+    fields = dict(capacity=capacity, time_constant=args.time_constant, delay=args.actuator_delay or 0.0,
+                  placement=placement or "ground")  # fmt: skip
+    try:
+        dev = ActuatorSpec(**fields)
+        sen = SensorSpec(noise_acc=args.sensor_noise_acc, noise_disp=args.sensor_noise_disp, delay=args.sensor_delay,
+                         interval=args.sensor_interval, seed=args.seed)  # fmt: skip
+    except ValueError as exc:
+        raise ValueError(f"device/sensor options: {exc}") from exc
+    return (None if dev.ideal else dev), (None if sen == SensorSpec(seed=args.seed) else sen)
+
+
 def _cmd_compare(args) -> int:
     names = controller_names()
     ctrls = names if args.controllers.strip().lower() == "all" else _csv_list(args.controllers, "controllers")
+    protocol = None if args.protocol is None else PROTOCOLS[args.protocol]
+    if args.perturbations is None:
+        args.perturbations = "nominal" if protocol is not None else ",".join(x.label.replace(" ", "")
+                                                                             for x in DEFAULT_PERTURBATIONS)
+    tail = args.tail if args.tail is not None else (protocol.tail if protocol is not None else DEFAULT_TAIL)
+    devices, sensors = _devices_and_sensors(args, protocol)
     pert_items = _csv_list(args.perturbations, "perturbations")
     perts = []
     for item in pert_items:
@@ -228,7 +266,10 @@ def _cmd_compare(args) -> int:
     rows = run_suite(ctrls, _csv_list(args.records, "records"), scales, perts, duration=args.duration,
                      workers=args.workers, progress=not args.no_progress, disturbance=not args.no_disturbance,
                      timestep=args.timestep, control_period=args.control_period,
-                     force_limit=args.force_limit, tail=args.tail, criteria=_failure_criteria(args))  # fmt: skip
+                     force_limit=args.force_limit, tail=tail, criteria=_failure_criteria(args),
+                     cases=None if protocol is None else protocol.cases, devices=devices, sensors=sensors)  # fmt: skip
+    if devices is not None:
+        print(f"devices (every controller): {devices.describe()}")
     elapsed = time.perf_counter() - start
     paths = write_outputs(rows, args.output, figure=save_compare_figure)
     print(format_table(rows))
@@ -268,18 +309,38 @@ def add_compare_parser(subparsers):
                    help="comma list of record scale factors, e.g. 0.5,1.0,1.5")
     presets = ", ".join(k.replace(" ", "").replace("%", "%%") for k in PERTURBATION_PRESETS)  # argparse escapes %
     default = ",".join(x.label.replace(" ", "") for x in DEFAULT_PERTURBATIONS)
-    p.add_argument("--perturbations", default=default, metavar="LIST",
+    p.add_argument("--perturbations", default=None, metavar="LIST",
                    help=f"comma list of presets ({presets}), 'all' for every preset, or any ±P%%MCK|KC|M "
-                   f"(default: {default.replace('%', '%%')})")
+                   f"(default: {default.replace('%', '%%')}; nominal with --protocol)")
     p.add_argument("--duration", type=float, default=None, help="use only the first DURATION s of each record")
     p.add_argument("--workers", type=int, default=os.cpu_count(), help="worker processes (default: CPU count)")
     p.add_argument("--no-disturbance", action="store_true", help="do not apply the exogenous disturbance ω0")
     p.add_argument("--timestep", type=float, default=1e-3, help="physics step, s (default 0.001)")
     p.add_argument("--control-period", type=float, default=None, help="control period, s (default: the physics step)")
     p.add_argument("--force-limit", type=float, default=None, help="actuator saturation, N (default none)")
-    p.add_argument("--tail", type=float, default=DEFAULT_TAIL,
-                   help=f"free-vibration seconds after each record; the response must decay (default {DEFAULT_TAIL:g}; "
-                        "0: no tail, no settling check)")  # fmt: skip
+    p.add_argument("--tail", type=float, default=None,
+                   help=f"free-vibration seconds after each record; the response must decay (default {DEFAULT_TAIL:g}, "
+                        "the protocol's with --protocol; 0: no tail, no settling check)")  # fmt: skip
+    p.add_argument("--protocol", choices=sorted(PROTOCOLS), default=None,
+                   help="a preset case set: 'asce' = El Centro (50 s benchmark record) and Hachinohe at 0.5/1/1.5, "
+                        "Northridge and Kobe at 0.5/1 (Ohtori et al. 2004), 20 s of free vibration, the same "
+                        "devices (capacity 10 %% of the building weight each) for every controller; replaces "
+                        "--records/--scales (see docs/criteria.md)")  # fmt: skip
+    g = p.add_argument_group("devices and sensors (the same for every controller)")
+    g.add_argument("--capacity", type=float, default=None, metavar="N", help="force capacity of each device, N")
+    g.add_argument("--capacity-ratio", type=float, default=None, metavar="R",
+                   help="force capacity of each device as a fraction of the building weight W (61.8 MN)")
+    g.add_argument("--placement", choices=("ground", "interstorey"), default=None,
+                   help="devices push each storey against the ground (default) or sit between floors")
+    g.add_argument("--time-constant", type=float, default=None, metavar="S", help="first-order actuator lag, s")
+    g.add_argument("--actuator-delay", type=float, default=None, metavar="S",
+                   help="actuator input delay, s (a multiple of the timestep)")
+    g.add_argument("--sensor-noise-acc", type=float, default=0.0, metavar="M/S2",
+                   help="accelerometer noise std (output-feedback controllers, e.g. lqg)")
+    g.add_argument("--sensor-noise-disp", type=float, default=0.0, metavar="M", help="displacement sensor noise std")
+    g.add_argument("--sensor-delay", type=float, default=0.0, metavar="S", help="sensor delay, s")
+    g.add_argument("--sensor-interval", type=float, default=0.0, metavar="S", help="sensor sampling period, s")
+    g.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     p.add_argument("--drift-limit", type=float, default=100 * DEFAULT_CRITERIA.drift_ratio_limit, metavar="PERCENT",
                    help="peak drift ratio above which the linear model is invalid: the run is 'structural' "
                         f"(default {100 * DEFAULT_CRITERIA.drift_ratio_limit:g} %%)")  # fmt: skip

@@ -94,4 +94,6 @@ def test_compare_reports_an_invalid_reference_by_class():
     assert unc["status"] == "structural" and unc["J1"] is None and unc["failure_at_s"] > 0
     assert lqr["reference_status"] == "structural"
     table = format_table(rows)
-    assert "*structural*" in table and "structural ×1" in table
+    assert "structural at" in table and "structural ×1" in table
+    unc_line = next(line for line in table.splitlines() if line.startswith("| uncontrolled | northridge"))
+    assert "| — |" in unc_line and "| 1 |" not in unc_line  # no number from an invalid run

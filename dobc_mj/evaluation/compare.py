@@ -53,6 +53,8 @@ __all__ = [
     "summarize",
     "DEFAULT_TAIL",
     "FAILED_STATUSES",
+    "Protocol",
+    "PROTOCOLS",
     "format_table",
     "write_outputs",
     "jsonable",
@@ -64,6 +66,50 @@ DEFAULT_RECORDS = ("elcentro", "hachinohe", "northridge", "kobe")
 DEFAULT_TAIL = 10.0
 #: Labels of ``status`` for a run that completed but is not a valid result, or was stopped.
 FAILED_STATUSES = ("numerical", "structural", "not settling", "controller request")
+@dataclass(frozen=True)
+class Protocol:
+    """A named case set with its evaluation settings (see ``docs/criteria.md``).
+
+    Attributes
+    ----------
+    name : str
+    cases : tuple of (record, scale)
+    tail : float, s — free vibration appended to every record (part of the evaluation window)
+    capacity_ratio : float — force capacity of every device over the nominal building's weight W
+    placement : str — of the devices (the same for every controller)
+    reference : str — where the case set comes from
+    """
+
+    name: str
+    cases: tuple
+    tail: float
+    capacity_ratio: float
+    placement: str
+    reference: str
+
+    def devices(self, nominal) -> "object":
+        """The :class:`~dobc_mj.model.devices.ActuatorSpec` of every run, for the nominal building."""
+        from dobc_mj.model.devices import ActuatorSpec
+
+        W = float(np.sum(np.diag(nominal.M))) * G
+        return ActuatorSpec(capacity=self.capacity_ratio * W, placement=self.placement)
+
+
+#: Preset case sets. ``asce``: the earthquakes and intensities of the ASCE structural-control benchmarks'
+#: evaluation (Ohtori, Christenson, Spencer & Dyke 2004): El Centro 1940 (the benchmark's 50 s record) and
+#: Hachinohe 1968 at 0.5, 1.0, 1.5 of their recorded intensity, Northridge 1994 and Kobe 1995 at 0.5 and 1.0.
+PROTOCOLS = {
+    "asce": Protocol(
+        name="asce",
+        cases=tuple((r, s) for r in ("elcentro-benchmark", "hachinohe") for s in (0.5, 1.0, 1.5))
+        + tuple((r, s) for r in ("northridge", "kobe") for s in (0.5, 1.0)),
+        tail=20.0,
+        capacity_ratio=0.10,
+        placement="ground",
+        reference="Ohtori, Christenson, Spencer & Dyke (2004), J. Eng. Mech. 130(4):366-385",
+    ),
+}
+
 #: Default output folder of the CLI.
 DEFAULT_OUTPUT = "./dobc-mj-output/compare"
 
@@ -192,6 +238,10 @@ class EpisodeTask:
         Free-vibration seconds appended to the record (zero ground acceleration) before scoring.
     criteria : FailureCriteria
         Thresholds of the failure classes.
+    devices : ActuatorSpec or None
+        The actuators (None: the paper's ideal ones, or ``force_limit``).
+    sensors : SensorSpec or None
+        The instruments of output-feedback controllers.
     """
 
     controller: str | None
@@ -206,6 +256,8 @@ class EpisodeTask:
     force_limit: float | None = None
     tail: float = 0.0
     criteria: FailureCriteria = DEFAULT_CRITERIA
+    devices: object = None
+    sensors: object = None
 
     @property
     def episode(self) -> tuple:
@@ -265,10 +317,14 @@ def run_episode(task: EpisodeTask) -> dict:
             motion = motion.with_tail(task.tail)
         exo = paper_exosystem(None if task.xi0 is None else np.array(task.xi0)) if task.disturbance else None
         ctrl = None if task.controller is None else _controller(task.controller)
-        sim = ShearFrameSim(plant, timestep=task.timestep, force_limit=task.force_limit)
+        sim = ShearFrameSim(plant, timestep=task.timestep, force_limit=task.force_limit, devices=task.devices,
+                            sensors=task.sensors)  # fmt: skip
         res = sim.run_record(motion, controller=ctrl, control_period=task.control_period, exosystem=exo)
         # The settling test needs the uncontrolled tail too: it is completed in _row, from the tail statistics.
-        assessment = classify_run(res, capacity=task.force_limit, criteria=task.criteria)
+        capacity, T = task.force_limit, None
+        if task.devices is not None:
+            capacity, T = task.devices.capacity, task.devices.command_map(plant.n)
+        assessment = classify_run(res, capacity=capacity, criteria=task.criteria, command_map=T)
         tail = tail_stats(res, record_end, task.criteria.settle_window) if task.tail > 0 and not res.diverged else None
         return {"metrics": response_metrics(res), "assessment": assessment, "tail": tail, "wall_time": res.wall_time,
                 "error": None}  # fmt: skip
@@ -374,6 +430,9 @@ def run_suite(
     force_limit: float | None = None,
     tail: float = DEFAULT_TAIL,
     criteria: FailureCriteria = DEFAULT_CRITERIA,
+    cases=None,
+    devices=None,
+    sensors=None,
 ) -> list[dict]:
     """Run every (controller × record × scale × perturbation) episode and its uncontrolled reference.
 
@@ -407,6 +466,13 @@ def run_suite(
         check). The criteria's RMS windows include it, as the benchmarks' evaluation windows do.
     criteria : FailureCriteria
         Failure thresholds (drift-ratio validity limit, request share, settling test).
+    cases : sequence of (record, scale), optional
+        Run these record/scale pairs instead of ``records`` × ``scales`` (e.g. :data:`PROTOCOLS` ``["asce"]``).
+    devices : ActuatorSpec, optional
+        The actuators of every run, the same for every controller (None: the paper's ideal ones; see also
+        ``force_limit``, which is a ground-reacting capacity).
+    sensors : SensorSpec, optional
+        The instruments read by output-feedback controllers (None: noiseless, undelayed).
 
     Notes
     -----
@@ -426,8 +492,24 @@ def run_suite(
     unknown = [c for c in controllers if c not in names]
     if unknown:
         raise ValueError(f"unknown controller(s) {', '.join(map(repr, unknown))}; expected some of {', '.join(names)}")
+    if cases is not None:
+        cases = list(dict.fromkeys((str(r), float(sc)) for r, sc in cases))
+        if not cases:
+            raise ValueError("no (record, scale) case to run")
+        records = list(dict.fromkeys(r for r, _ in cases))
+        scales = list(dict.fromkeys(sc for _, sc in cases))
     records = list(dict.fromkeys(str(r) for r in records))
     scales = list(dict.fromkeys(float(s) for s in scales))
+    if cases is None:
+        cases = [(r, sc) for r in records for sc in scales]
+    if devices is not None and force_limit is not None:
+        raise ValueError("give the capacity either as force_limit or in devices (ActuatorSpec.capacity), not both")
+    if devices is not None:
+        devices.check(float(timestep))
+        if devices.placement == "amd":
+            raise ValueError("devices: the 'amd' placement cannot drive storey-force controllers yet")
+    if sensors is not None:
+        sensors.check(float(timestep))
     perts = [parse_perturbation(p) for p in perturbations]
     for what, seq in (("record", records), ("scale", scales), ("perturbation", perts)):
         if not seq:
@@ -444,9 +526,8 @@ def run_suite(
         sub = round(float(control_period) / h)
         if sub < 1 or abs(sub * h - float(control_period)) > 1e-9 * float(control_period):
             raise ValueError(f"control period {control_period} s must be a whole multiple of the timestep {h} s")
-    for r in records:  # fail early (and in this process) on a bad record, scale or duration
-        for s in scales:
-            _motion(r, s, None if duration is None else float(duration))
+    for r, s in cases:  # fail early (and in this process) on a bad record, scale or duration
+        _motion(r, s, None if duration is None else float(duration))
     if not (math.isfinite(float(tail)) and float(tail) >= 0):
         raise ValueError(f"tail must be a number of seconds >= 0, got {tail!r}")
     if not isinstance(criteria, FailureCriteria):
@@ -456,8 +537,8 @@ def run_suite(
                   xi0=None if xi0 is None else tuple(float(x) for x in np.ravel(xi0)), timestep=float(timestep),
                   control_period=None if control_period is None else float(control_period),
                   force_limit=None if force_limit is None else float(force_limit), tail=float(tail),
-                  criteria=criteria)  # fmt: skip
-    plan = [(c, EpisodeTask(c, r, s, p, **common)) for c in controllers for r in records for s in scales for p in perts]
+                  criteria=criteria, devices=devices, sensors=sensors)  # fmt: skip
+    plan = [(c, EpisodeTask(c, r, s, p, **common)) for c in controllers for r, s in cases for p in perts]
     refs = {t.episode: t.reference() for _, t in plan}
     tasks = list(refs.values()) + [t for c, t in plan if c != "uncontrolled"]
     results = _execute(tasks, workers, progress)
@@ -556,7 +637,7 @@ def format_table(rows: list[dict], *, summary: bool = True) -> str:
             status = f"{status}{'' if at is None else f' at {at:.2f} s'}: {r['reason']}"
         elif r["reference_status"] not in (None, "ok"):
             status = f"ok (uncontrolled: {r['reference_status']})"
-        js = [r[k] if r["status"] == "ok" else f"*{r['status']}*" for k in CRITERIA]
+        js = [r[k] if r["status"] == "ok" else "—" for k in CRITERIA]  # a failed run is not scored: see status
         body.append([r["controller"], r["record"], r["scale"], r["perturbation"], *js, status,
                      r["wall_time_s"]])  # fmt: skip
     parts.append(_markdown(header, body))

@@ -193,7 +193,8 @@ def _window_rms(y: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 def classify_run(run, *, capacity=None, record_end: float | None = None,
-                 criteria: FailureCriteria = DEFAULT_CRITERIA, reference=None) -> RunAssessment:  # fmt: skip
+                 criteria: FailureCriteria = DEFAULT_CRITERIA, reference=None,
+                 command_map=None) -> RunAssessment:  # fmt: skip
     """Classify a finished run (a :class:`~dobc_mj.physics.simulation.SimResult` or the same arrays).
 
     Parameters
@@ -207,6 +208,9 @@ def classify_run(run, *, capacity=None, record_end: float | None = None,
         End of the ground motion; samples after it are the free-vibration tail. None, or a tail shorter than
         two windows: the settling check is skipped.
     criteria : FailureCriteria
+    command_map : (m, n) ndarray, optional
+        Device commands f = T U of the storey-force requests (inter-storey devices); the capacity applies to
+        f. None: the identity.
     reference : SimResult or TailStats, optional
         The uncontrolled run of the same episode, for the settling test (see :func:`settling_failure`).
 
@@ -244,6 +248,8 @@ def classify_run(run, *, capacity=None, record_end: float | None = None,
     U_req = getattr(run, "U_request", None)
     if capacity is not None and U_req is not None and np.size(U_req):
         U_req = np.asarray(U_req, float)
+        if command_map is not None:
+            U_req = U_req @ np.asarray(command_map, float).T
         cap = np.broadcast_to(np.asarray(capacity, float), U_req.shape[1:])
         beyond = np.abs(U_req) > cap * (1 + 1e-9)
         rows = beyond.any(axis=1)
