@@ -97,3 +97,25 @@ def test_compare_reports_an_invalid_reference_by_class():
     assert "structural at" in table and "structural ×1" in table
     unc_line = next(line for line in table.splitlines() if line.startswith("| uncontrolled | northridge"))
     assert "| — |" in unc_line and "| 1 |" not in unc_line  # no number from an invalid run
+
+
+def test_asce_protocol_runs_end_to_end_shortened(tmp_path, capsys):
+    """`dobc-mj compare --protocol asce`, shortened: the 10 cases, equal-capacity devices, failure classes."""
+    import csv
+
+    from dobc_mj.cli import build_parser
+    from dobc_mj.evaluation.compare import PROTOCOLS
+
+    out = tmp_path / "asce"
+    args = build_parser().parse_args(["compare", "--protocol", "asce", "--controllers", "dobc-tsmc", "--duration", "1",
+                                      "--tail", "4", "--workers", "1", "--no-progress", "-o", str(out)])  # fmt: skip
+    assert args.func(args) == 0
+    printed = capsys.readouterr().out
+    assert "devices (every controller): ground, capacity 6.178e+06 N" in printed
+    with open(out / "compare.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["record"], float(r["scale"])) for r in rows] == list(PROTOCOLS["asce"].cases)
+    for r in rows:
+        assert r["perturbation"] == "nominal" and float(r["tail_s"]) == 4.0
+        assert float(r["peak_force"]) <= 0.1 * 61803000.0 * (1 + 1e-12)  # the protocol's capacity held
+        assert (r["status"] == "ok") == (r["J1"] != "")

@@ -68,8 +68,8 @@ class FailureCriteria:
     ----------
     drift_ratio_limit : float
         Peak |δ_i|/h_i above which the linear model is invalid (``structural``). Default 0.025: 2.5 %, the
-        collapse-prevention transient drift of FEMA 356 (Table C1-3) for steel moment frames; well past
-        first yield (≈0.5–1 %), so the linear frame's response is already optimistic before it.
+        life-safety transient drift of FEMA 356 (Table C1-3) for steel moment frames (collapse prevention:
+        5 %); well past first yield (≈0.5–1 %), so the linear frame's response is already optimistic before.
     request_share : float
         Largest share of the samples in which the commanded force may exceed the capacity (on any storey)
         before ``controller request`` is reported. Default 0.10.

@@ -3,8 +3,8 @@
 :func:`response_metrics` reduces a run (a :class:`~dobc_mj.physics.simulation.SimResult` or any object with the same
 arrays) to per-storey peaks and RMS values. :func:`benchmark_criteria` turns a controlled run and the
 uncontrolled run of the *same episode* (same plant, record, scale, duration and exogenous disturbance) into
-the dimensionless criteria of the ASCE benchmark problems (Spencer, Dyke & Deoskar 1998; Ohtori, Christenson,
-Spencer & Dyke 2004):
+the dimensionless criteria of the ASCE benchmark problems, numbered as in Ohtori, Christenson, Spencer &
+Dyke (2004) (the earlier series, Spencer, Dyke & Deoskar 1998, numbers its criteria differently):
 
 ====  ========================================================  =====================================
 J1    peak inter-storey drift ratio                             max_{t,i} |δ_i(t)|/h_i  /  same, unc.
