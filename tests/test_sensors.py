@@ -1,7 +1,6 @@
 """Sensors as MJCF elements: delay and sampling interval against closed forms, seeded noise."""
 
 import numpy as np
-import pytest
 
 from dobc_mj.control.base import Controller
 from dobc_mj.model.devices import SensorSpec

@@ -26,6 +26,7 @@ import numpy as np
 from dobc_mj import library_versions
 from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
 from dobc_mj.model.ground_motion import load_record
+from dobc_mj.evaluation.failures import classify_run
 from dobc_mj.evaluation.metrics import benchmark_criteria, response_metrics
 from dobc_mj.physics.simulation import ShearFrameSim, SimResult
 from dobc_mj.model.structure import Structure, paper_building
@@ -277,8 +278,12 @@ def metrics_row(case: PaperCase) -> dict:
                 "peak_drift": (100 * (1 - m_c.peak_drift / m_u.peak_drift)).tolist(),
                 "rms_drift": (100 * (1 - m_c.rms_drift / m_u.rms_drift)).tolist(),
             }
-        row["criteria"] = benchmark_criteria(case.controlled, case.uncontrolled).as_dict()
+        W = float(np.sum(np.diag(paper_building().M))) * G  # the nominal building's weight (benchmark W)
+        row["criteria"] = benchmark_criteria(case.controlled, case.uncontrolled, weight=W).as_dict()
     row["divergence"] = None if case.controlled.divergence is None else dataclasses.asdict(case.controlled.divergence)
+    a = classify_run(case.controlled)  # class and time of every failure (docs/criteria.md)
+    row["failures"] = [{"class": f.kind.value, "time_s": f.time, "storey": f.storey, "detail": f.detail}
+                       for f in a.failures]  # fmt: skip
     return row
 
 
@@ -429,6 +434,16 @@ def _report(summary: dict, figures: dict[str, str]) -> str:
                 "law's gains (K1, K2 ≈ 3–6 s⁻²) are too small to restore.",
                 "",
             ]
+    classified = [c for c in summary["cases"].values() if c.get("failures")]
+    if classified:
+        lines += ["### Failure classes", "",
+                  "Every case whose run is not a valid result (docs/criteria.md: numerical, structural = peak drift "
+                  "ratio beyond the linear model's 2.5 %, not settling, controller request):", ""]  # fmt: skip
+        for c in classified:
+            parts = [f"{f['class']}" + ("" if f["time_s"] is None else f" at {f['time_s']:.2f} s") + f" ({f['detail']})"
+                     for f in c["failures"]]  # fmt: skip
+            lines.append(f"* **{c['label']}**: " + "; ".join(parts) + ".")
+        lines.append("")
     if summary.get("robustness_map"):
         rm = summary["robustness_map"]
         readings = list(dict.fromkeys(r["reading"] for r in rm))
