@@ -96,7 +96,8 @@ def test_compare_reports_an_invalid_reference_by_class():
     table = format_table(rows)
     assert "structural at" in table and "structural ×1" in table
     unc_line = next(line for line in table.splitlines() if line.startswith("| uncontrolled | northridge"))
-    assert "| — |" in unc_line and "| 1 |" not in unc_line  # no number from an invalid run
+    cells = [c.strip() for c in unc_line.strip("|").split("|")]
+    assert cells[4:12] == ["—"] * 8  # J1 … J13: no number from an invalid run
 
 
 def test_asce_protocol_runs_end_to_end_shortened(tmp_path, capsys):
