@@ -73,3 +73,16 @@ def test_noise_is_seeded_with_the_stated_statistics(paper, elcentro):
     ea = (a.measurements["acc_abs"][:-1] - a.acc_abs[:-1]).ravel()
     assert abs(ea.std() / 0.05 - 1) < 0.04
     assert np.allclose(a.measurements["v"], a.d_dot, atol=1e-15)  # no velocity noise was asked for
+
+
+def test_full_state_controllers_can_read_the_sensors(paper, elcentro):
+    """state_from_sensors: LQR is fed the noisy d_i, v_i readings, not the truth (and the run says so)."""
+    from dobc_mj.control.registry import make_controller
+
+    spec = SensorSpec(noise_disp=1e-3, seed=1, state_from_sensors=True)
+    res = ShearFrameSim(paper, sensors=spec).run_record(elcentro, duration=1.0, controller=make_controller("lqr", paper))
+    e = res.measurements["d"] - res.d
+    assert abs(e.std() / 1e-3 - 1) < 0.06
+    K = make_controller("lqr", paper).design.K
+    U = -(np.hstack([res.measurements["d"], res.measurements["v"]]) @ K.T)
+    assert np.allclose(res.U[:-1], U[:-1], rtol=1e-9, atol=1e-6)  # the law acted on the readings

@@ -191,6 +191,10 @@ class SensorSpec:
     seed : int, optional
         Seed of the testbed's noise generator (``numpy.random.default_rng(seed)``); the same seed gives the
         same noise.
+    state_from_sensors : bool
+        Full-state controllers (``Controller.wants == ()``) receive d, ḋ from the displacement / velocity
+        sensors ``d_i``, ``v_i`` (with this spec's noise, delay and interval) instead of the true state.
+        Default False: they read the true, noiseless state.
     """
 
     noise_acc: float = 0.0
@@ -199,6 +203,7 @@ class SensorSpec:
     delay: float = 0.0
     interval: float = 0.0
     seed: int | None = None
+    state_from_sensors: bool = False
 
     def __post_init__(self):
         o = "SensorSpec"

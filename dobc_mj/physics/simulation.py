@@ -698,7 +698,9 @@ class ShearFrameSim:
         N = nctrl + 1
         U = None
         wants = tuple(getattr(controller, "wants", ()) or ())
-        k0 = 0 if wants else self._run_compiled(controller, out, diagnostics, bar)
+        # full-state controllers fed by the d_i, v_i sensors instead of the true state (SensorSpec)
+        sensed = controller is not None and not wants and self.sensors is not None and self.sensors.state_from_sensors
+        k0 = 0 if wants or sensed else self._run_compiled(controller, out, diagnostics, bar)
         limit = self.divergence_limit
         meas = {}
         for k in range(k0, nctrl):
@@ -711,8 +713,14 @@ class ShearFrameSim:
                         meas[key] = np.zeros((nctrl + 1,) + val.shape)
                     meas[key][k] = val
                 controller.measure(y)
+            if sensed:
+                y = self.measure(("d", "v"))
+                for key, val in y.items():
+                    if key not in meas:
+                        meas[key] = np.zeros((nctrl + 1,) + val.shape)
+                    meas[key][k] = val
             if controller is not None:
-                U = controller(k * self.control_period, dk, vk)
+                U = controller(k * self.control_period, *((y["d"], y["v"]) if sensed else (dk, vk)))
             Ua = None if U is None else np.asarray(U, float)
             # the rule only when its guard fires (it returns None otherwise): the same result, cheaper
             if kern.needs_check(dk, limit) or (Ua is not None and not np.abs(self.clip_force(Ua)).max() <= MAX_FORCE):
@@ -743,11 +751,12 @@ class ShearFrameSim:
             if divergence is None:
                 self._final_sample(nctrl, out)
                 if controller is not None:  # the controller's view of the final state, for the logs
-                    if wants:
-                        y = self.measure(wants)
+                    if wants or sensed:
+                        y = self.measure(wants or ("d", "v"))
                         for key, val in y.items():
                             meas[key][nctrl] = val
-                        controller.measure(y)
+                        if wants:
+                            controller.measure(y)
                     U = controller(nctrl * self.control_period, d.qpos[lay.qadr], d.qvel[lay.vadr])
                     out["U_request"][nctrl] = U
                     for key, val in controller.diagnostics().items():
