@@ -18,8 +18,6 @@ import signal
 import sys
 import threading
 import time
-
-import numpy as np
 from pathlib import Path
 
 
@@ -49,7 +47,6 @@ from dobc_mj.control.observer_design import (
 )
 from dobc_mj.control.registry import controller_names, family_names, is_controller_name, make_controller
 from dobc_mj.evaluation.failures import DEFAULT_CRITERIA, FailureCriteria
-from dobc_mj.model.units import G
 from dobc_mj.evaluation.compare import (
     DEFAULT_OUTPUT,
     DEFAULT_PERTURBATIONS,
