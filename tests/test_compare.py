@@ -155,7 +155,7 @@ def test_divergence_is_reported_not_raised(tmp_path):
     assert divergence_counts(rows) == {"uncontrolled": 1, "lqr": 0}
     # Only the reference diverged, LQR within the drift limit: its criteria are undefined, flagged.
     mild = run_suite(["lqr"], records=("elcentro",), scales=(100.0,), perturbations=("nominal",), duration=6.0,
-                     workers=1, progress=False, disturbance=False, tail=0.0,
+                     workers=1, progress=False, disturbance=False, tail=0.0, force_ratio=None,
                      criteria=FailureCriteria(drift_ratio_limit=10.0))  # fmt: skip
     assert mild[0]["status"] == "reference diverged" and all(mild[0][k] is None for k in CRITERIA)
     paths = write_outputs(rows, tmp_path)

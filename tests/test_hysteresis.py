@@ -259,7 +259,7 @@ def test_closed_loop_through_the_env_equals_the_simulation(controller):
 
     s = paper_hysteretic("bilinear")
     ctrl = make_controller(controller, paper_building())  # the controller keeps the linear nominal model
-    env = ShearFrameEnv(structure=s, record="elcentro", scale=2.0, duration=3.0, force_limit=1e9)
+    env = ShearFrameEnv(structure=s, record="elcentro", scale=2.0, duration=3.0, force_limit=1e9, disturbance=False)
     obs, _ = env.reset(seed=0)
     F = env.force_limit
     ctrl.reset(env.control_period)
@@ -268,6 +268,7 @@ def test_closed_loop_through_the_env_equals_the_simulation(controller):
         n = s.n
         U = ctrl(k * env.control_period, obs[:n].copy(), obs[n : 2 * n].copy())
         obs, _, term, trunc, info = env.step(np.asarray(U) / F)
+        ctrl.applied(info["U"])  # as the simulation does: the observer is fed the force applied
         d_env.append(info["d"])
         if term or trunc:
             break

@@ -81,7 +81,7 @@ def test_policy_family_runs_in_the_simulation_and_in_compare(tmp_path):
     assert not res.diverged and np.abs(res.U).max() > 0
     # compare: the name travels to a spawned worker, which loads the file itself
     rows = run_suite(["lqr", name], records=("elcentro",), perturbations=("nominal",), duration=1.0, workers=2,
-                     progress=False)  # fmt: skip
+                     progress=False, tail=0.0)  # fmt: skip  (a random policy keeps pushing: no settling test)
     assert [r["controller"] for r in rows] == ["lqr", name]
     assert all(r["status"] == "ok" and np.isfinite(r["J1"]) for r in rows)
     with pytest.raises(FileNotFoundError, match="does not exist"):

@@ -64,7 +64,8 @@ def test_a_registered_controller_runs_in_the_simulation_and_the_env(skyhook, pap
     unc = sim.run_record(motion)
     assert not direct.diverged and direct.diagnostics["c"][0, 0] == 2e7
     assert np.max(np.abs(direct.d[:, 3])) < np.max(np.abs(unc.d[:, 3]))
-    env = gymnasium.make("dobc_mj/ShearFrame-v0", duration=1.0, control_period=5e-3, force_limit=1e12)
+    env = gymnasium.make("dobc_mj/ShearFrame-v0", duration=1.0, control_period=5e-3, force_limit=1e12,
+                         disturbance=False)
     ep = run_episode(env, "skyhook", seed=0)
     np.testing.assert_allclose(ep["d"], direct.d, rtol=0, atol=1e-12)
 

@@ -122,9 +122,9 @@ def load_record(name_or_path=DEFAULT_RECORD, units: str | None = None, dt: float
     if isinstance(name_or_path, GroundMotion):
         return name_or_path
     if not isinstance(name_or_path, (str, os.PathLike)):
-        raise ValueError(
-            f"record must be a shipped name, a generator spec or a file path, got {type(name_or_path).__name__} "
-            f"{name_or_path!r}"
+        raise TypeError(
+            f"load_record: name_or_path must be a shipped name, a generator spec or a file path, got "
+            f"{type(name_or_path).__name__} {name_or_path!r}"
         )
     key = _record_key(name_or_path)
     if key is not None:

@@ -359,6 +359,9 @@ def fragility_figure(summary: dict, im_label: str = "PGA (g)", note: str | None 
     axes[0, 0].set_ylabel("P(exceedance)")
     if note:
         fig.suptitle(note, fontsize=8)
+    return fig
+
+
 # ------------------------------------------------------------------ engine-validation study, hysteresis loops
 def validation_study_figure(study: dict) -> Figure:
     """Error vs cost of :func:`dobc_mj.physics.validate.integrator_study`: a panel per frame, a line per engine.
@@ -430,6 +433,9 @@ def hysteresis_loops_figure(runs: dict, structure, *, title: str = "") -> Figure
     axes[0][0].legend(fontsize=7)
     if title:
         fig.suptitle(title, fontsize=10)
+    return fig
+
+
 # ---------------------------------------------------------------------------------------------- training
 def learning_curve_figure(rows: list[dict]) -> Figure:
     """Mean reward per step of every finished training episode against training steps (``dobc-mj train``).
