@@ -157,7 +157,7 @@ def test_directory_and_missing_file(tmp_path):
         load_record(tmp_path / "missing.AT2")
     with pytest.raises(ValueError, match="no such file"):
         read_at2(tmp_path / "missing.AT2")
-    with pytest.raises(ValueError, match="record must be a shipped name.*int 123"):
+    with pytest.raises(TypeError, match="name_or_path must be a shipped name.*int 123"):
         load_record(123)
 
 

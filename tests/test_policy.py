@@ -94,10 +94,15 @@ def test_policy_family_runs_in_the_simulation_and_in_compare(tmp_path):
 def test_user_family_registration():
     from dobc_mj.control.base import Uncontrolled
 
+    from dobc_mj.control.registry import unregister_controller_family
+
     register_controller_family("zero-test", lambda arg, structure, **_: Uncontrolled(structure.n), replace=True)
-    assert isinstance(make_controller("zero-test:anything"), Uncontrolled)
-    with pytest.raises(ValueError, match="built in"):
-        register_controller_family("policy", lambda *a, **k: None)
+    try:
+        assert isinstance(make_controller("zero-test:anything"), Uncontrolled)
+        with pytest.raises(ValueError, match="built in"):
+            register_controller_family("policy", lambda *a, **k: None)
+    finally:
+        unregister_controller_family("zero-test")
 
 
 @pytest.mark.rl

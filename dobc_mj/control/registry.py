@@ -44,6 +44,7 @@ __all__ = [
     "registered_factories",
     "registered_families",
     "unregister_controller",
+    "unregister_controller_family",
 ]
 
 #: Observer gains: ``"paper"`` = the printed P, L of Section 4 (default, for fidelity; certified by
@@ -119,6 +120,14 @@ def register_controller_family(prefix: str, loader: Callable[..., Controller], *
     if key in _FAMILIES and not replace and loader is not _FAMILIES[key]:
         raise ValueError(f"controller family {key!r} is already registered (pass replace=True to replace it)")
     _FAMILIES[key] = loader
+
+
+def unregister_controller_family(prefix: str) -> None:
+    """Remove a user's family (built-in ones stay)."""
+    key = _key(prefix)
+    if key in _BUILTIN_FAMILIES:
+        raise ValueError(f"controller family {key!r} is built in and cannot be removed")
+    _FAMILIES.pop(key, None)
 
 
 def family_names() -> tuple[str, ...]:

@@ -31,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import pickle
 import signal
 import sys
 import uuid
@@ -73,10 +74,21 @@ def _install_controllers(registrations: dict) -> None:
         register_controller_family(prefix, loader, replace=True)
 
 
+def _picklable(obj) -> bool:
+    try:
+        pickle.dumps(obj)
+    except Exception:  # noqa: BLE001 - lambdas, closures, local classes: they cannot reach a worker
+        return False
+    return True
+
+
 def _user_factories() -> dict:
+    """The user's registrations that can travel to a worker process (a lambda or a local function cannot: a
+    task naming it fails there as an unknown controller, with the usual message)."""
     from dobc_mj.control.registry import registered_factories, registered_families
 
-    controllers, families = registered_factories(), registered_families()
+    controllers = {k: f for k, f in registered_factories().items() if _picklable(f)}
+    families = {k: f for k, f in registered_families().items() if _picklable(f)}
     return {"controllers": controllers, "families": families} if controllers or families else {}
 
 
