@@ -1,5 +1,7 @@
 """The hysteretic frame in MuJoCo against OpenSees (optional extra: pip install ".[opensees]")."""
 
+import importlib.util
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,9 @@ from dobc_mj.model.structure import paper_hysteretic
 from dobc_mj.physics import opensees
 from dobc_mj.physics.simulation import ShearFrameSim
 
-_WHY = opensees.unavailable_reason()
+# Only look for the package at collection: importing OpenSeesPy preloads its own BLAS into the process
+# (RTLD_GLOBAL), which crashes torch's triton when the rl tests run in the same process afterwards.
+_WHY = None if importlib.util.find_spec("openseespy") else "openseespy is not installed; pip install '.[opensees]'"
 pytestmark = [pytest.mark.opensees, pytest.mark.skipif(_WHY is not None, reason=str(_WHY))]
 
 
