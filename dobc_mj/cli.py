@@ -65,7 +65,6 @@ from dobc_mj.evaluation.compare import (
 )
 from dobc_mj.evaluation.executors import DEFAULT_BACKEND, backend_names, make_executor
 from dobc_mj.evaluation.episode import DEFAULT_SPEC
-from dobc_mj.jobs.paper import PaperConfig, run_paper
 from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
 from dobc_mj.model.ground_motion import (
     FORMATS,
@@ -80,10 +79,7 @@ from dobc_mj.model.ground_motion import (
 from dobc_mj.model.intensity import SPECTRUM_PERIODS
 from dobc_mj.model.intensity import measures as intensity_measures
 from dobc_mj.model.structure import BUILDINGS, paper_building
-from dobc_mj.physics.simulation import DEFAULT_TIMESTEP, ShearFrameSim
-from dobc_mj.physics.validate import format_validation, validate
-from dobc_mj.viz.figures import save_compare_figure
-from dobc_mj.viz.replay import EXAGGERATION, save_run
+from dobc_mj.viz import EXAGGERATION
 
 if _LOADING:  # loaded: Ctrl-C raises KeyboardInterrupt again, which main() reports
     signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -288,6 +284,8 @@ def _csv_choices(text: str, allowed, option: str) -> tuple:
 def _cmd_validate(args) -> int:
     if args.study:
         return _cmd_validate_study(args)
+    from dobc_mj.physics.validate import format_validation, validate
+
     _timing(args.timestep, None)
     json_path = _output_file("--json", args.json)
     motion = _record(record_arg(args, args.record), args.duration)
@@ -345,12 +343,16 @@ def _cmd_paper(args) -> int:
     record = record_arg(args, args.record)
     motion = _record(record, args.duration)
     _timing(args.timestep, args.control_period, motion.duration)
-    config = PaperConfig(record=record, duration=args.duration, timestep=args.timestep,
-                         control_period=args.control_period, observer=args.observer, xi0=xi0,
-                         force_limit=args.force_limit, replays=not args.no_replays, building=args.building,
-                         **({"sweep": ()} if args.no_sweep else {}))
-    print(f"dobc-mj paper: writing into {out.resolve()}")
     with make_executor(args.backend, args.workers, address=args.address) as executor:
+        # the workers load MuJoCo and the kernels while this process does (and then checks the configuration)
+        executor.start(preload=("dobc_mj.jobs.paper",))
+        from dobc_mj.jobs.paper import PaperConfig, run_paper
+
+        config = PaperConfig(record=record, duration=args.duration, timestep=args.timestep,
+                             control_period=args.control_period, observer=args.observer, xi0=xi0,
+                             force_limit=args.force_limit, replays=not args.no_replays, building=args.building,
+                             **({"sweep": ()} if args.no_sweep else {}))  # fmt: skip
+        print(f"dobc-mj paper: writing into {out.resolve()}")
         summary = run_paper(config, out, recordings=args.recordings, progress=True, executor=executor)
     print()
     for c in summary["claims"]:
@@ -535,6 +537,8 @@ def _cmd_compare(args) -> int:
                    "files": {k: str(v) for k, v in output_paths(out).items()}, "elapsed_s": elapsed}  # fmt: skip
         write_json(json_path, payload)
         print(f"wrote {json_path}  (json)")
+    from dobc_mj.viz.figures import save_compare_figure
+
     paths = write_outputs(rows, out, figure=save_compare_figure)
     for kind, p in paths.items():
         print(f"wrote {p}  ({kind})")
@@ -675,6 +679,9 @@ def add_replay_parser(subparsers):
 
 
 def _cmd_replay(args) -> int:
+    from dobc_mj.physics.simulation import DEFAULT_TIMESTEP, ShearFrameSim
+    from dobc_mj.viz.replay import save_run
+
     name = str(args.controller).strip()
     names = controller_names()
     if not is_controller_name(name):

@@ -117,3 +117,19 @@ def test_a_function_the_workers_cannot_import_is_a_clear_error():
     with ex.LocalExecutor(2) as pool:
         with pytest.raises(ValueError, match="module-level functions only"):
             pool.map(lambda x: x, [1, 2], progress=False)
+
+
+def loaded(module):
+    import sys
+
+    return os.getpid(), module in sys.modules
+
+
+def test_start_spawns_every_worker_with_its_preloaded_modules():
+    """``start(preload=...)`` spawns the workers at once; each has imported the modules before its first task."""
+    with ex.make_executor("local", 2) as pool:
+        pool.start(preload=("colorsys",))  # a module nothing else here imports
+        out = pool.map(loaded, ["colorsys"] * 8, progress=False)
+        assert all(has for _, has in out)
+        assert pool.map(loaded, ["wave"], progress=False)[0][1] is False  # nothing else came along
+    assert ex.make_executor("serial").start(preload=("json",)).map(square, [3], progress=False) == [9]

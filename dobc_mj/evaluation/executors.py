@@ -29,6 +29,7 @@ the local pool).
 from __future__ import annotations
 
 import contextlib
+import importlib
 import multiprocessing
 import os
 import pickle
@@ -72,6 +73,13 @@ def _install_controllers(registrations: dict) -> None:
         register_controller(name, factory, replace=True)
     for prefix, loader in registrations.get("families", {}).items():
         register_controller_family(prefix, loader, replace=True)
+
+
+def _init_worker(registrations: dict, preload: tuple) -> None:
+    """Local worker set-up: :func:`_install_controllers`, then import ``preload`` (see :meth:`Executor.start`)."""
+    _install_controllers(registrations)
+    for module in preload:
+        importlib.import_module(module)
 
 
 def _picklable(obj) -> bool:
@@ -177,6 +185,12 @@ class Executor:
     def _completed(self, fn: Callable, tasks: Sequence) -> Iterator[tuple[int, object]]:
         raise NotImplementedError
 
+    def start(self, preload: Sequence[str] = ()) -> "Executor":
+        """Start the workers now, each importing the modules ``preload``, without waiting for them: they load
+        while this process goes on (a job's first tasks then find them ready). Backends without a start-up
+        cost ignore it. Returns the executor."""
+        return self
+
     def close(self) -> None:
         """Release the workers (idempotent)."""
 
@@ -218,12 +232,23 @@ class LocalExecutor(Executor):
     def __init__(self, workers: int | None = None, **kwargs):
         super().__init__(max(1, int(os.cpu_count() or 1) if workers is None else int(workers)), **kwargs)
         self._pool: ProcessPoolExecutor | None = None
+        self._preload: tuple = ()
         self.restarts = 0
 
     def _new_pool(self) -> ProcessPoolExecutor:
         ctx = multiprocessing.get_context("spawn")
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_install_controllers,
-                                   initargs=(self._factories,))  # fmt: skip
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_init_worker,
+                                   initargs=(self._factories, self._preload))  # fmt: skip
+
+    def start(self, preload: Sequence[str] = ()) -> "LocalExecutor":
+        if self.workers <= 1 or self._pool is not None:
+            return self
+        self._preload = tuple(str(m) for m in preload)
+        self._pool = self._new_pool()
+        with _one_thread_per_worker():
+            for _ in range(self.workers):  # the pool spawns a worker per task while none is idle
+                self._pool.submit(os.getpid)
+        return self
 
     def _completed(self, fn, tasks):
         if self.workers <= 1:

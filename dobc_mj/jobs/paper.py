@@ -32,11 +32,9 @@ from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
 from dobc_mj.model.ground_motion import load_record
 from dobc_mj.evaluation.failures import classify_run
 from dobc_mj.evaluation.metrics import benchmark_criteria, response_metrics
-from dobc_mj.physics.batch import run_batch
 from dobc_mj.physics.simulation import ShearFrameSim, SimResult
 from dobc_mj.model.structure import Structure, paper_building
 from dobc_mj.model.units import G
-from dobc_mj.viz.figures import hysteresis_loops_figure, paper_figures, save_figure_task
 
 __all__ = ["PaperConfig", "PaperCase", "run_paper", "metrics_row", "CLAIM_THRESHOLDS"]
 
@@ -145,7 +143,7 @@ def _plant_base(config: PaperConfig) -> Structure:
 # ------------------------------------------------------------------------------------------- simulations
 # Every simulation of the job is a small picklable task run by an executor (dobc_mj.evaluation.executors):
 # the cases' uncontrolled and controlled episodes one by one, the robustness map's extra plants (same
-# building, the one compiled DOBC+TSMC law) in lockstep through the batched path, a chunk per worker.
+# building, the one compiled DOBC+TSMC law) one by one, each reduced to its map row in the worker.
 @functools.lru_cache(maxsize=4)
 def _inputs(record: str, duration: float | None, xi0: tuple):
     motion = load_record(record)
@@ -193,34 +191,18 @@ def _map_row(factor: float, reading: str, res: SimResult) -> dict:
 
 
 @dataclass(frozen=True)
-class _MapChunk:
-    """Robustness-map plants run together by the batched path (``run_batch``), one thread per chunk.
-
-    A plant the batch stops (divergence) is run again alone by :class:`ShearFrameSim` up to its stop, so
-    that its time, storey and reason come from the one divergence rule (``ShearFrameSim.check``).
-    """
+class _MapPlant:
+    """A robustness-map plant: its DOBC+TSMC run reduced, in the worker, to the map's row (so only the row
+    travels back). Run as a single compiled episode: at this size (≤ a few dozen plants) the batched path
+    (:func:`dobc_mj.physics.batch.run_batch`) is slower per episode than compiled episodes on the pool's
+    workers (``benchmarks/sweeps.py`` measures both)."""
 
     config: PaperConfig
-    plants: tuple  # ((factor, reading), ...)
+    factor: float
+    reading: str
 
-    def run(self) -> list[dict]:
-        cfg = self.config
-        nominal, motion, exo = _inputs(cfg.record, cfg.duration, tuple(cfg.xi0))
-        base = _plant_base(cfg)
-        plants = [base.perturbed(f, r) for f, r in self.plants]
-        _, ground = ShearFrameSim(nominal, timestep=cfg.timestep).ground_on_grid(motion)
-        res = run_batch(plants, ground, _controller(cfg, nominal), exosystem=exo,
-                           control_period=cfg.control_period, timestep=cfg.timestep, force_limit=cfg.force_limit,
-                           nthread=1)  # fmt: skip
-        rows = []
-        for i, (f, r) in enumerate(self.plants):
-            if res.diverged[i]:
-                rows.append(_map_row(f, r, _Episode(cfg, f, r, True).run()))
-            else:
-                rows.append({"factor": f, "reading": r, "diverged": False, "diverged_at_s": None,
-                             "diverged_storey": None, "peak_d4_m": float(np.max(np.abs(res.d[i, :, -1]))),
-                             "peak_U_MN": float(np.max(np.abs(res.U_applied[i])) / 1e6)})  # fmt: skip
-        return rows
+    def run(self) -> dict:
+        return _map_row(self.factor, self.reading, _Episode(self.config, self.factor, self.reading, True).run())
 
 
 def _run_task(task):
@@ -251,19 +233,21 @@ def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[
     own = not isinstance(executor, Executor)
     ex = make_executor(executor) if own else executor
     try:
-        nchunk = max(1, min(ex.workers, len(todo)))
-        chunks = [_MapChunk(config, tuple(todo[j::nchunk])) for j in range(nchunk)] if todo else []
         episodes = [_Episode(config, f, r, c) for _, _, f, r in specs for c in (True, False)]
-        # The longest tasks first (the batched chunks, then the controlled runs) so no worker idles at the end.
-        results = ex.map(_run_task, chunks + episodes, desc="dobc-mj paper", unit="task", progress=progress)
+        # The first controlled run compiles the closed-loop kernel on a cold cache (numba, seconds); the
+        # uncontrolled runs (stepped by mujoco.rollout, nothing to compile) keep the other workers busy
+        # meanwhile, and every later controlled run finds the kernel in the cache.
+        order = [episodes[0]] + episodes[1::2] + episodes[2::2]
+        tasks = order + [_MapPlant(config, f, r) for f, r in todo]
+        results = ex.map(_run_task, tasks, desc="dobc-mj paper", unit="task", progress=progress)
     finally:
         if own:
             ex.close()
-    runs = dict(zip(((e.factor, e.reading, e.controlled) for e in episodes), results[len(chunks):]))
+    runs = dict(zip(((e.factor, e.reading, e.controlled) for e in order), results[: len(order)]))
     base = _plant_base(config)
     out = [PaperCase(key, label, f, r, base if f == 0 else base.perturbed(f, r), runs[(f, r, False)],
                      runs[(f, r, True)]) for key, label, f, r in specs]  # fmt: skip
-    extra = [row for rows in results[: len(chunks)] for row in rows]
+    extra = results[len(order):]
     return out, motion, design, extra
 
 
@@ -719,8 +703,10 @@ def _write_outputs(summary: dict, folder: Path, cases, th2: dict, config: PaperC
 
     with atomic_folder(folder) as tmp:
         write_results(tmp)
-        figures = {}
+        extras = []  # (kind, name, function, arguments): drawn and written by the pool's workers, in parallel
         try:
+            from dobc_mj.viz.figures import hysteresis_loops_figure, paper_figures, save_figure
+
             drawn = paper_figures(cases, th2, config.factors, note=_figure_note(config, motion),
                                   force_limit=config.force_limit)  # fmt: skip
             nom = next(c for c in cases if c.key == "nominal")
@@ -728,19 +714,40 @@ def _write_outputs(summary: dict, folder: Path, cases, th2: dict, config: PaperC
                 drawn["hysteresis_loops.png"] = hysteresis_loops_figure(
                     {"uncontrolled": nom.uncontrolled, "DOBC+TSMC": nom.controlled}, nom.plant,
                     title=f"{nom.plant.name}: storey force vs drift (nominal case)")
-            # Drawing and encoding is the figures' cost: the simulations' workers do it, one figure each.
-            executor.map(save_figure_task, [(fig, tmp / name) for name, fig in drawn.items()], desc="figures",
-                         unit="figure", progress=False)  # fmt: skip
-            figures = {name.removesuffix(".png"): name for name in drawn}
+            extras += [("figures", name, save_figure, (fig, tmp / name)) for name, fig in drawn.items()]
         except Exception as exc:  # noqa: BLE001 - an extra: report it, keep the results
             failed["figures"] = f"{type(exc).__name__}: {exc}"
-        summary["figures"] = figures
         if replay_folder is not None:
-            try:
-                summary["recordings"] = _replays(cases, replay_folder)
-            except Exception as exc:  # noqa: BLE001
-                failed["replays"] = f"{type(exc).__name__}: {exc}"
+            extras += [("replays", str(replay_folder / f"paper_{c.key}.rrd"), _save_replay,
+                        (replay_folder / f"paper_{c.key}.rrd", c)) for c in cases]  # fmt: skip
+        written = {"figures": [], "replays": []}
+        for kind, name, error in executor.map(_extra_task, extras, desc="figures and replays", unit="file",
+                                              progress=False):  # fmt: skip
+            if error is None:
+                written[kind].append(name)
+            else:
+                failed.setdefault(kind, error)
+        summary["figures"] = {name.removesuffix(".png"): name for name in written["figures"]}
+        if replay_folder is not None and "replays" not in failed:
+            summary["recordings"] = written["replays"]
         write_results(tmp)
+
+
+def _extra_task(task) -> tuple[str, str, str | None]:
+    """Executor entry point of an extra (a figure or a replay): (kind, name, error or None). An extra that
+    fails is reported, never allowed to lose the results."""
+    kind, name, fn, args = task
+    try:
+        fn(*args)
+    except Exception as exc:  # noqa: BLE001
+        return kind, name, f"{type(exc).__name__}: {exc}"
+    return kind, name, None
+
+
+def _save_replay(path: Path, case: PaperCase) -> None:
+    from dobc_mj.viz.replay import save_run
+
+    save_run(path, case.controlled, uncontrolled=case.uncontrolled)
 
 
 def _figure_note(config: PaperConfig, motion) -> str:
@@ -767,17 +774,6 @@ def _hysteresis_summary(cases: list[PaperCase]) -> dict:
             except ValueError as exc:
                 row["criteria_error"] = str(exc)
         out[c.key] = row
-    return out
-
-
-def _replays(cases: list[PaperCase], folder: Path) -> list[str]:
-    from dobc_mj.viz.replay import save_run
-
-    out = []
-    for c in cases:
-        path = folder / f"paper_{c.key}.rrd"
-        save_run(path, c.controlled, uncontrolled=c.uncontrolled)
-        out.append(str(path))
     return out
 
 

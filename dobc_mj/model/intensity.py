@@ -30,8 +30,6 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
-import scipy.signal
 
 from dobc_mj.model.units import G
 
@@ -104,6 +102,8 @@ def _crossing(a, h, c, level) -> float:
     def f(s):
         return c[k - 1] + a0 * a0 * s + a0 * d * s * s / h + d * d * s**3 / (3 * h * h) - level
 
+    import scipy.optimize  # here, not at import: scipy.optimize/signal cost ~1.5 s to import
+
     s = scipy.optimize.brentq(f, 0.0, h, xtol=1e-14 * max(h, 1.0)) if f(h) > 0 else h
     return (k - 1) * h + s
 
@@ -163,6 +163,8 @@ def _peak_displacement(a: np.ndarray, dt: float, period: float, zeta: float, poi
     x1 = G0 * a[0] + G1 * a[1]
     u[1] = x1[0]
     if a.size > 2:
+        import scipy.signal
+
         zi = scipy.signal.lfiltic(b, den, y=[u[1], u[0]], x=[a[1], a[0]])
         u[2:], _ = scipy.signal.lfilter(b, den, a[2:], zi=zi)
     peak = _refined_peak(u, a, h, Phi, G0, G1, omega, zeta)

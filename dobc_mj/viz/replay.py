@@ -36,6 +36,7 @@ import rerun.blueprint as rrb
 
 from dobc_mj.atomic import atomic_path, check_output_file
 from dobc_mj.physics.mjcf import SLAB_HALF, SLAB_THICK
+from dobc_mj.viz import EXAGGERATION
 from dobc_mj.physics.simulation import Divergence, SimResult
 
 __all__ = [
@@ -49,8 +50,6 @@ __all__ = [
     "RerunRecorder",
 ]
 
-#: Displacement scale of the 3D view: slabs are drawn at 20 × their absolute displacement (0.15 m → 3 m).
-EXAGGERATION = 20.0
 #: Sample rate of the 3D view, Hz (the time series keep every sample of the run).
 VIEW_RATE = 60.0
 APPLICATION_ID = "dobc_mj"
