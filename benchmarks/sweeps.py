@@ -23,6 +23,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGETS = {"paper_warm_s": 10.0, "paper_cold_s": 20.0, "compare_s": 30.0, "efficiency": 0.8}
+#: The CPU time of a job over the cores is the wall time it could take with no idle core and no overhead.
+CORES = os.cpu_count() or 1
 
 
 def _children_cpu() -> float:
@@ -42,7 +44,42 @@ def _run(args: list[str], env: dict | None = None) -> dict:
             "command": "dobc-mj " + " ".join(args)}  # fmt: skip
 
 
+def physics_floor(summary: dict) -> dict:
+    """What the job's physics alone costs: its physics steps (every episode up to its end or its stop) × the
+    measured cost of one MuJoCo step of the paper's model (an uncontrolled episode stepped in C by
+    ``mujoco.rollout``), and that over the cores — the wall time no scheduling can go below."""
+    from dobc_mj.model.ground_motion import load_record
+    from dobc_mj.model.structure import paper_building
+    from dobc_mj.physics.simulation import ShearFrameSim
+
+    cfg = summary["config"]
+    h, T = cfg["timestep"], summary["record"]["duration_s"]
+    full = round(T / h)
+    steps = 0
+    for row in summary["cases"].values():
+        div = row.get("divergence")
+        steps += full + (full if div is None else round(div["time"] / h))  # uncontrolled + controlled
+    for row in summary["robustness_map"]:
+        if (row["factor"], row["reading"]) not in {(c["factor"], c["reading"]) for c in summary["cases"].values()}:
+            steps += full if not row["diverged"] else round(row["diverged_at_s"] / h)
+    motion = load_record(cfg["record"])
+    motion = motion.truncated(cfg["duration"]) if cfg["duration"] else motion
+    sim = ShearFrameSim(paper_building(), timestep=h)
+    best = min(_timed(lambda: sim.run_record(motion)) for _ in range(3))
+    per_step = best / full
+    return {"physics_steps": steps, "step_us": per_step * 1e6, "physics_cpu_s": steps * per_step,
+            "physics_wall_floor_s": steps * per_step / CORES}
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
 def bench_jobs(quick: bool) -> dict:
+    import json
+
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         extra = ["--duration", "5"] if quick else []
@@ -50,7 +87,9 @@ def bench_jobs(quick: bool) -> dict:
         env = dict(os.environ, NUMBA_CACHE_DIR=f"{tmp}/numba-cache")  # an empty cache: the first run
         out["paper_cold"] = _run(paper, env)
         out["paper_warm"] = _run(paper, env)
+        out["paper_floor"] = physics_floor(json.loads(Path(f"{tmp}/paper/summary.json").read_text()))
         out["paper_warm_no_replays"] = _run([*paper, "--no-replays"], env)
+        out["paper_warm_no_sweep_no_replays"] = _run([*paper, "--no-replays", "--no-sweep"], env)
         out["compare_default"] = _run(["compare", "-o", f"{tmp}/compare", "--no-progress", *extra])
     return out
 
@@ -124,11 +163,19 @@ def report(jobs: dict | None, sweep: dict | None) -> list[str]:
     lines = []
     if jobs:
         for key, target in (("paper_cold", "paper_cold_s"), ("paper_warm", "paper_warm_s"),
-                            ("paper_warm_no_replays", "paper_warm_s"), ("compare_default", "compare_s")):  # fmt: skip
-            j = jobs[key]
+                            ("paper_warm_no_replays", "paper_warm_s"), ("paper_warm_no_sweep_no_replays", "paper_warm_s"),
+                            ("compare_default", "compare_s")):  # fmt: skip
+            j = jobs.get(key)
+            if j is None:
+                continue
+            if key == "paper_warm_no_replays" and "paper_floor" in jobs:
+                f = jobs["paper_floor"]
+                lines.append(f"(8) the paper job's physics: {f['physics_steps']} MuJoCo steps × {f['step_us']:.1f} µs = "
+                             f"{f['physics_cpu_s']:.1f} CPU-s → ≥ {f['physics_wall_floor_s']:.1f} s on {CORES} cores")
             ok = j["wall_s"] <= TARGETS[target]
-            lines.append(f"(8) {j['command'][:60]:<60} wall {j['wall_s']:7.1f} s  cpu {j['cpu_s']:7.1f} s  "
-                         f"target ≤ {TARGETS[target]:g} s: {'met' if ok else 'MISSED'}  (load {j['load_before']:.1f})")
+            lines.append(f"(8) {j['command'][:60]:<60} wall {j['wall_s']:7.1f} s  cpu {j['cpu_s']:7.1f} s "
+                         f"(÷ {CORES} cores = {j['cpu_s'] / CORES:5.1f} s)  target ≤ {TARGETS[target]:g} s: "
+                         f"{'met' if ok else 'MISSED'}  (load {j['load_before']:.1f})")
     if sweep:
         for key in ("serial", "local", "ray", "batch_1", f"batch_{sweep['workers']}"):
             s = sweep.get(key, {})
