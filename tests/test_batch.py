@@ -101,16 +101,16 @@ def test_numpy_pairwise_sum_is_reproduced_bitwise(rng):
 
 
 @needs_jit
-@pytest.mark.parametrize("name", ["dobc-tsmc", "tsmc"])
+@pytest.mark.parametrize("name", ["dobc-tsmc", "tsmc", "lqr", "hinf", "dobc-lqr"])
 @pytest.mark.parametrize("control_period", [None, 0.005])
 def test_compiled_closed_loop_equals_the_python_loop(paper, ground, name, control_period):
     exo = paper_exosystem()
     kw = {"controller": None, "exosystem": exo, "control_period": control_period}
     sim_c = ShearFrameSim(paper)
     r_c = sim_c.run(ground, **(kw | {"controller": make_controller(name, paper)}))
-    assert sim_c.kernel.compiled  # the compiled path was the one taken
+    assert sim_c.kernel.compiled and r_c.compiled_periods == r_c.t.size - 1  # the compiled path ran every period
     r_p = python_sim(paper).run(ground, **(kw | {"controller": make_controller(name, paper)}))
-    assert r_c.divergence is None and r_p.divergence is None
+    assert r_c.divergence is None and r_p.divergence is None and r_p.compiled_periods == 0
     for key in ("d", "d_dot", "acc_abs", "drift", "U", "omega0", "ground_acc", "ground_disp", "base_shear"):
         assert rel(getattr(r_c, key), getattr(r_p, key)) <= 1e-12, key
     assert list(r_c.diagnostics) == list(r_p.diagnostics)
@@ -120,10 +120,11 @@ def test_compiled_closed_loop_equals_the_python_loop(paper, ground, name, contro
 
 
 @needs_jit
-def test_compiled_loop_leaves_the_controller_as_its_own_calls_would(paper, ground):
+@pytest.mark.parametrize("name", ["dobc-tsmc", "dobc-lqr", "lqr"])
+def test_compiled_loop_leaves_the_controller_as_its_own_calls_would(paper, ground, name):
     """After the run, the next call and diagnostics() are those of the Python loop's controller."""
     exo = paper_exosystem()
-    c_c, c_p = make_controller("dobc-tsmc", paper), make_controller("dobc-tsmc", paper)
+    c_c, c_p = make_controller(name, paper), make_controller(name, paper)
     ShearFrameSim(paper).run(ground, controller=c_c, exosystem=exo, progress=True)  # chunked kernel calls
     python_sim(paper).run(ground, controller=c_p, exosystem=exo)
     d, v = np.full(4, 1e-3), np.full(4, -1e-2)
@@ -198,6 +199,30 @@ def test_only_the_exact_tsmc_law_offers_a_compiled_and_a_batched_law(paper):
     for name in ("dobc-tsmc", "tsmc"):
         c = ready(make_controller(name, paper))
         assert c.compiled_law().kind == "tsmc" and isinstance(c.batched(3), BatchTSMC)
-    for c in (ready(Custom(paper)), ready(make_controller("lqr", paper))):
+    for c in (ready(Custom(paper)),):
         assert c.compiled_law() is None and c.batched(3) is None
     assert make_controller("tsmc", paper).compiled_law() is None  # not reset: no control period yet
+
+
+def test_only_the_exact_linear_laws_offer_a_compiled_law(paper):
+    """LQR, H∞ and DOBC+LQR run in the "linear" kernel; a subclass that changes the law runs from Python."""
+    from dobc_mj.control.baselines import DOBCLQRController, LQRController
+
+    class Halved(LQRController):
+        def __call__(self, t, d, d_dot):
+            return super().__call__(t, d, d_dot) * 0.5
+
+    class Biased(DOBCLQRController):
+        def __call__(self, t, d, d_dot):
+            return super().__call__(t, d, d_dot) + 1.0
+
+    for name in ("lqr", "hinf", "dobc-lqr"):
+        c = make_controller(name, paper)
+        c.reset(1e-3)
+        law = c.compiled_law()
+        assert law.kind == "linear" and ("xi_hat" in law.rows) == (name == "dobc-lqr")
+        assert c.batched(3) is None
+    for c in (Halved(paper), Biased(paper)):
+        c.reset(1e-3)
+        assert c.compiled_law() is None
+    assert make_controller("lqr", paper).compiled_law() is None  # not reset: no control period yet

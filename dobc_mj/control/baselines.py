@@ -23,7 +23,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg
 
-from dobc_mj.control.base import Controller
+from dobc_mj.control.base import CompiledLaw, Controller
 from dobc_mj.model.units import G
 from dobc_mj.model.disturbance import PAPER_V, PAPER_W
 from dobc_mj.model.structure import Structure
@@ -438,6 +438,39 @@ class _StateFeedback(Controller):
     def diagnostics(self):
         return {"U": self._U.copy()}
 
+    # -- the compiled law (kind "linear": U = F_d d + F_v ḋ − ω̂0; the simulation's kernel runs it) ----------
+    def _observer_for_kernel(self):
+        """The observer the kernel inlines (None: no observer)."""
+        return None
+
+    def _compilable(self) -> bool:
+        """Exactly this family's law (a subclass that changes the call runs from Python) after :meth:`reset`."""
+        cls = type(self)
+        return cls.__call__ is _StateFeedback.__call__ and cls._feedback is _StateFeedback._feedback and hasattr(self, "dt")
+
+    def compiled_law(self) -> CompiledLaw | None:
+        """Kind ``"linear"``: ``(F_d, F_v, has observer, H, V)``; the kernel state is ``[ξ̂ (q), x_{k−1} (2n),
+        U held (n)]`` as for the TSMC kernel. None for a subclass that changes the law."""
+        if not self._compilable():
+            return None
+        n, obs = self.n, self._observer_for_kernel()
+        if obs is None:
+            H, V = np.zeros((0, 0)), np.zeros((n, 0))
+        else:
+            H = np.ascontiguousarray(np.hstack([obs.Phi, obs.H_k, obs.H_k1, obs.Gamma_U]))
+            V = np.ascontiguousarray(obs.V)
+        rows = {"U": n, "omega0_hat": n} | ({"xi_hat": obs.q} if obs is not None else {})
+        return CompiledLaw("linear", (self._Fd, self._Fv, obs is not None, H, V), rows)
+
+    def export_state(self) -> tuple[bool, np.ndarray]:
+        return False, np.zeros(3 * self.n)
+
+    def import_state(self, started: bool, state: np.ndarray, last: dict[str, np.ndarray]) -> None:
+        self._U = np.array(last["U"], dtype=float)
+
+    def compiled_diagnostics(self, d: np.ndarray, d_dot: np.ndarray, rows: dict[str, np.ndarray]) -> dict:
+        return {"U": rows["U"]}
+
 
 class LQRController(_StateFeedback):
     """Full-state LQR U = −K_lqr x on the nominal model (see :func:`design_lqr`).
@@ -609,6 +642,39 @@ class DOBCLQRController(_StateFeedback):
         if self._observer is not None and self._started:
             out["xi_hat"] = np.array(self._observer.xi_hat, dtype=float)
         return out
+
+    def _observer_for_kernel(self):
+        from dobc_mj.control.observer import DisturbanceObserver
+
+        return self._observer if type(self._observer) is DisturbanceObserver else None
+
+    def _compilable(self) -> bool:
+        from dobc_mj.control.observer import DisturbanceObserver
+
+        return (type(self).__call__ is DOBCLQRController.__call__ and type(self)._feedback is _StateFeedback._feedback
+                and type(self._observer) is DisturbanceObserver)  # fmt: skip
+
+    def export_state(self) -> tuple[bool, np.ndarray]:
+        n, obs = self.n, self._observer
+        state = np.zeros(obs.q + 3 * n)
+        if self._started:
+            state[: obs.q] = obs.xi_hat
+            state[obs.q : obs.q + 2 * n] = obs.x
+            state[obs.q + 2 * n :] = self._U_held
+        return self._started, state
+
+    def import_state(self, started: bool, state: np.ndarray, last: dict[str, np.ndarray]) -> None:
+        x = np.array(last["x"], dtype=float)
+        self._observer.reset(x, state[: self._observer.q])
+        self._started = bool(started)
+        self._U = np.array(last["U"], dtype=float)
+        self._omega0_hat = np.array(last["omega0_hat"], dtype=float)
+        self._U_fb = self._feedback(x[: self.n], x[self.n :])
+        self._U_held = np.array(state[len(state) - self.n :], dtype=float)  # the kernel keeps the applied force
+
+    def compiled_diagnostics(self, d: np.ndarray, d_dot: np.ndarray, rows: dict[str, np.ndarray]) -> dict:
+        U_fb = d @ self._Fd.T + d_dot @ self._Fv.T
+        return {"U": rows["U"], "U_lqr": U_fb, "omega0_hat": rows["omega0_hat"], "xi_hat": rows["xi_hat"]}
 
 
 class LQGController(Controller):

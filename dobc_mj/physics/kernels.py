@@ -291,6 +291,92 @@ def env_step(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
 
 
 @_njit
+def _observe(has_obs, H, V, st, ist, x, xi, w):
+    # The observer (6)–(7) of a compiled law, as DisturbanceObserver.update: ξ̂_k = H [ξ̂_{k−1}; x_{k−1}; x_k;
+    # U_{k−1}] (ξ̂ = 0 at the first call), ω̂0 = V ξ̂ into w; w = 0 without an observer.
+    # st = [ξ̂ (q), x_{k−1} (2n), U held (n)], ist = [started].
+    n = w.shape[0]
+    nx = x.shape[0]
+    q = V.shape[1]
+    if has_obs:
+        if ist[0]:
+            for r in range(q):
+                acc = 0.0
+                for j in range(q):
+                    acc += H[r, j] * st[j]
+                for j in range(nx):
+                    acc += H[r, q + j] * st[q + j]
+                for j in range(nx):
+                    acc += H[r, q + nx + j] * x[j]
+                for j in range(n):
+                    acc += H[r, q + 2 * nx + j] * st[q + nx + j]
+                xi[r] = acc
+        else:
+            for r in range(q):
+                xi[r] = 0.0
+        for i in range(n):
+            acc = 0.0
+            for j in range(q):
+                acc += V[i, j] * xi[j]
+            w[i] = acc
+    else:
+        for i in range(n):
+            w[i] = 0.0
+
+
+@_njit
+def _requests_stop(U, lo, hi, max_force):
+    # As ShearFrameSim.check: a request beyond a finite capacity is clipped, not a divergence; a non-finite
+    # or huge one (after the clip) goes back to Python, which redoes the period and reports it.
+    for i in range(U.shape[0]):
+        u = min(max(U[i], lo[i]), hi[i])
+        if not (np.isfinite(U[i]) and abs(u) <= max_force):
+            return True
+    return False
+
+
+@_njit
+def _close_period(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, lo, hi, a, slope, w0, sub, k,
+                  has_obs, st, ist, x, xi, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxi, smp):  # fmt: skip
+    # Commit a compiled law's period k: its state (ξ̂, x_k), the rows at t_k, the physics of the period with U
+    # held, and the force applied as the observer's next input (Controller.applied).
+    n = lay[0]
+    nx = 2 * n
+    q = xi.shape[0]
+    if has_obs:
+        for r in range(q):
+            st[r] = xi[r]
+            dxi[k, r] = xi[r]
+    for j in range(nx):
+        st[q + j] = x[j]
+    ist[0] = 1
+    for i in range(n):
+        od[k, i] = x[i]
+        ov[k, i] = x[n + i]
+        dU[k, i] = U[i]
+        dw[k, i] = w[i]
+    ogd[k] = qpos[lay[1]]
+    ogv[k] = qvel[lay[2]]
+    advance(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, U, True, lo, hi, a, slope, w0,
+            k * sub, sub, smp)  # fmt: skip
+    for i in range(n):
+        oacc[k, i] = smp[i]
+        odr[k, i] = smp[n + i]
+        oU[k, i] = smp[2 * n + i]
+        ow[k, i] = smp[3 * n + i]
+        st[q + nx + i] = smp[2 * n + i]
+    oga[k] = smp[4 * n]
+
+
+@_njit
+def _read_state(lay, qpos, qvel, x):
+    n = lay[0]
+    for i in range(n):
+        x[i] = qpos[lay[6 + i]]
+        x[n + i] = qvel[lay[6 + n + i]]
+
+
+@_njit
 def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, lo, hi, a, slope, w0, sub,
              k0, k1, limit, max_force, ckp, cki, ckv, mdiag, mpt, mix, mval, g, rho, has_obs, H, V, st, ist,
              od, ov, ogd, ogv, oacc, odr, oga, oU, ow, ds, dU, dw, dxi):  # fmt: skip
@@ -298,13 +384,9 @@ def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
     # DisturbanceObserver.update) inlined. st = [ξ̂ (q), x_{k−1} (2n), U held (n)], ist = [started].
     # Returns the first period not done: k1, or the period where anything unusual must go to Python.
     n = lay[0]
-    nx = 2 * n
     q = V.shape[1]
-    qadr = lay[6 : 6 + n]
-    vadr = lay[6 + n : 6 + 2 * n]
-    gq, gv = lay[1], lay[2]
     beta, gam, gam2, inv_bg, K1, K2 = g[0], g[1], g[2], g[3], g[4], g[5]
-    x = np.empty(nx)
+    x = np.empty(2 * n)
     xi = np.empty(q)
     w = np.empty(n)
     s = np.empty(n)
@@ -314,36 +396,10 @@ def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
     U = np.empty(n)
     smp = np.empty(4 * n + 1)
     for k in range(k0, k1):
-        for i in range(n):
-            x[i] = qpos[qadr[i]]
-            x[n + i] = qvel[vadr[i]]
+        _read_state(lay, qpos, qvel, x)
         if needs_check(x[:n], warn, limit):
             return k
-        # observer: ξ̂_{k} = H [ξ̂_{k−1}; x_{k−1}; x_k; U_{k−1}]  (or reset at the first call: ξ̂ = 0)
-        if has_obs:
-            if ist[0]:
-                for r in range(q):
-                    acc = 0.0
-                    for j in range(q):
-                        acc += H[r, j] * st[j]
-                    for j in range(nx):
-                        acc += H[r, q + j] * st[q + j]
-                    for j in range(nx):
-                        acc += H[r, q + nx + j] * x[j]
-                    for j in range(n):
-                        acc += H[r, q + 2 * nx + j] * st[q + nx + j]
-                    xi[r] = acc
-            else:
-                for r in range(q):
-                    xi[r] = 0.0
-            for i in range(n):
-                acc = 0.0
-                for j in range(q):
-                    acc += V[i, j] * xi[j]
-                w[i] = acc
-        else:
-            for i in range(n):
-                w[i] = 0.0
+        _observe(has_obs, H, V, st, ist, x, xi, w)
         # TSMC law (14), in the order of TSMCController.__call__
         for i in range(n):
             v = x[n + i]
@@ -364,50 +420,54 @@ def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
                 for z in range(mpt[i], mpt[i + 1]):
                     acc += mval[z] * aa[mix[z]]
                 ma[i] = acc
-        bad = False
         for i in range(n):
             acc = 0.0
             for z in range(ckp[i], ckp[i + 1]):
                 acc += ckv[z] * x[cki[z]]
             U[i] = acc - (ma[i] + w[i])
-            # as ShearFrameSim.check: a request beyond a finite capacity is clipped, not a divergence
-            u = min(max(U[i], lo[i]), hi[i])
-            if not (np.isfinite(U[i]) and abs(u) <= max_force):
-                bad = True
-        if bad:
+        if _requests_stop(U, lo, hi, max_force):
             return k  # nothing committed: Python redoes period k and reports the divergence
-        # commit the controller's state
-        if has_obs:
-            for r in range(q):
-                st[r] = xi[r]
-                dxi[k, r] = xi[r]
-        for j in range(nx):
-            st[q + j] = x[j]
-        ist[0] = 1
-        # record the state at t_k and the controller's signals
         for i in range(n):
-            od[k, i] = x[i]
-            ov[k, i] = x[n + i]
             ds[k, i] = s[i]
-            dU[k, i] = U[i]
-            dw[k, i] = w[i]
-        ogd[k] = qpos[gq]
-        ogv[k] = qvel[gv]
-        advance(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, U, True, lo, hi, a, slope, w0,
-                k * sub, sub, smp)  # fmt: skip
-        for i in range(n):
-            oacc[k, i] = smp[i]
-            odr[k, i] = smp[n + i]
-            oU[k, i] = smp[2 * n + i]
-            ow[k, i] = smp[3 * n + i]
-            st[q + nx + i] = smp[2 * n + i]  # the observer's next input: the force applied (Controller.applied)
-        oga[k] = smp[4 * n]
+        _close_period(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, lo, hi, a, slope, w0, sub, k,
+                      has_obs, st, ist, x, xi, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxi, smp)  # fmt: skip
     return k1
 
 
+@_njit
+def linear_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, lo, hi, a, slope, w0, sub,
+               k0, k1, limit, max_force, Fd, Fv, has_obs, H, V, st, ist, od, ov, ogd, ogv, oacc, odr, oga, oU,
+               ow, dU, dw, dxi):  # fmt: skip
+    # Control periods k0 … k1−1 of the closed loop with a linear state feedback U = F_d d + F_v ḋ − ω̂0
+    # (LQR, H∞, and DOBC+LQR with the observer (6)–(7)), as their __call__ computes it; as tsmc_run otherwise.
+    n = lay[0]
+    q = V.shape[1]
+    x = np.empty(2 * n)
+    xi = np.empty(q)
+    w = np.empty(n)
+    U = np.empty(n)
+    smp = np.empty(4 * n + 1)
+    for k in range(k0, k1):
+        _read_state(lay, qpos, qvel, x)
+        if needs_check(x[:n], warn, limit):
+            return k
+        _observe(has_obs, H, V, st, ist, x, xi, w)
+        for i in range(n):
+            acc_d = 0.0
+            acc_v = 0.0
+            for j in range(n):
+                acc_d += Fd[i, j] * x[j]
+                acc_v += Fv[i, j] * x[n + j]
+            U[i] = (acc_d + acc_v) - w[i]
+        if _requests_stop(U, lo, hi, max_force):
+            return k
+        _close_period(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, lo, hi, a, slope, w0, sub, k,
+                      has_obs, st, ist, x, xi, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxi, smp)  # fmt: skip
+    return k1
 
 
-_KERNELS = ("pairwise_sum", "advance", "needs_check", "reward_terms", "env_step", "tsmc_run")
+_KERNELS = ("pairwise_sum", "advance", "needs_check", "reward_terms", "env_step", "_observe", "_requests_stop",
+            "_close_period", "_read_state", "tsmc_run", "linear_run")
 _PLAIN: dict = {}
 
 
@@ -509,5 +569,14 @@ def _run_tsmc(kern: SimKernel, law, episode, k0, k1, limit, out, rows, state, st
                                out["omega0"], rows["s"], rows["U"], rows["omega0_hat"], dxi)  # fmt: skip
 
 
+def _run_linear(kern: SimKernel, law, episode, k0, k1, limit, out, rows, state, started) -> int:
+    dxi = rows.get("xi_hat", np.zeros((0, 0)))
+    return kern.fn["linear_run"](kern._step, kern._mp, kern._dp, kern.lay, *kern.views, kern.warn, kern.lo,
+                                 kern.hi, episode.a, episode.slope, episode.w0_rows, episode.sub, k0, k1, limit,
+                                 MAX_FORCE, *law.params, state, started, out["d"], out["d_dot"], out["ground_disp"],
+                                 out["ground_vel"], out["acc_abs"], out["drift"], out["ground_acc"], out["U"],
+                                 out["omega0"], rows["U"], rows["omega0_hat"], dxi)  # fmt: skip
+
+
 #: Kernels of compiled control laws, by :attr:`CompiledLaw.kind <dobc_mj.control.base.CompiledLaw.kind>`.
-LAW_KERNELS = {"tsmc": _run_tsmc}
+LAW_KERNELS = {"tsmc": _run_tsmc, "linear": _run_linear}

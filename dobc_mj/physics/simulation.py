@@ -259,6 +259,8 @@ class SimResult:
     controller : str
     wall_time : float, s
     masses, heights : (n,) — of the simulated plant (kg, m)
+    compiled_periods : int — control periods the closed loop ran in a compiled kernel (the controller's
+        :meth:`~dobc_mj.control.base.Controller.compiled_law`); the others called the controller from Python
     """
 
     t: np.ndarray
@@ -280,6 +282,7 @@ class SimResult:
     wall_time: float = 0.0
     masses: np.ndarray | None = None
     heights: np.ndarray | None = None
+    compiled_periods: int = 0
 
     @property
     def diverged(self) -> bool:
@@ -794,6 +797,7 @@ class ShearFrameSim:
             bar.close()
         res = self._finish(out, N, diagnostics, divergence, name)
         res.measurements = {key: val[:N] for key, val in meas.items()}
+        res.compiled_periods = k0
         return res
 
     def _run_compiled(self, controller, out, diagnostics, bar) -> int:
