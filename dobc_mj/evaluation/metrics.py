@@ -52,6 +52,8 @@ __all__ = [
     "hysteretic_response",
     "HystereticCriteria",
     "hysteretic_criteria",
+    "chattering_fraction",
+    "force_increment_rms",
 ]
 
 #: Names of the criteria computed by :func:`benchmark_criteria`, in table order.
@@ -518,3 +520,51 @@ def hysteretic_criteria(run, reference, structure) -> HystereticCriteria:
         J9=(c.plastic_storeys / np_u) if np_u else float("nan"),
         J10=float(np.max(c.rms_ductility) / np.max(u.rms_ductility)),
     )
+
+
+# ---------------------------------------------------------------------------------------------- control signal
+def chattering_fraction(U: np.ndarray, dt: float, cutoff_hz: float) -> float:
+    """Share of the control signal's power above ``cutoff_hz``, worst actuator (the paper's *chattering*).
+
+    Parameters
+    ----------
+    U : (N,) or (N, m) ndarray, N
+        Control force samples, every ``dt`` s; the mean of each column is removed (a constant force is not
+        chattering).
+    dt : float, s
+        Sampling period (Nyquist frequency 1 / (2 dt)).
+    cutoff_hz : float, Hz
+        E.g. 50 Hz: ten times the paper building's highest mode (5.1 Hz).
+
+    Returns
+    -------
+    float
+        max over the columns of Σ_{f > cutoff} |Û(f)|² / Σ_f |Û(f)|² (periodogram of ``numpy.fft.rfft``);
+        0 for a constant signal.
+    """
+    U = np.asarray(U, float).reshape(len(U), -1)
+    spec = np.abs(np.fft.rfft(U - U.mean(axis=0), axis=0)) ** 2
+    high = np.fft.rfftfreq(U.shape[0], dt) > cutoff_hz
+    total = spec.sum(axis=0)
+    share = np.divide(spec[high].sum(axis=0), total, out=np.zeros_like(total), where=total > 0)
+    return float(share.max(initial=0.0))
+
+
+def force_increment_rms(U: np.ndarray) -> np.ndarray:
+    """RMS of the force change from one control sample to the next, per actuator: sqrt(mean((U_{k+1} − U_k)²)).
+
+    A smooth law changes its force little per sample; chattering or noise fed through a high-gain law shows
+    here first (and wears hydraulic valves).
+
+    Parameters
+    ----------
+    U : (N, m) ndarray, N
+
+    Returns
+    -------
+    (m,) ndarray, N (zeros with fewer than two samples)
+    """
+    U = np.asarray(U, float).reshape(len(U), -1)
+    if U.shape[0] < 2:
+        return np.zeros(U.shape[1])
+    return np.sqrt(np.mean(np.diff(U, axis=0) ** 2, axis=0))

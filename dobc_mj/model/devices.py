@@ -46,6 +46,16 @@ def _positive_or_none(owner: str, name: str, value, *, zero_ok: bool = False):
     return v
 
 
+def _capacity(owner: str, value):
+    """None, one positive capacity (float) or one per device (tuple of floats), N."""
+    if value is None or np.ndim(value) == 0:
+        return _positive_or_none(owner, "capacity", value)
+    values = tuple(_positive_or_none(owner, "capacity", v) for v in np.ravel(np.asarray(value, dtype=object)))
+    if not values or any(v is None for v in values):
+        raise ValueError(f"{owner}.capacity must be a positive number or one per device, got {value!r}")
+    return values
+
+
 def _steps(owner: str, name: str, value: float, timestep: float) -> int:
     """``value`` as a whole number of physics steps (a clear error naming the field otherwise)."""
     k = int(round(value / timestep))
@@ -60,10 +70,11 @@ class ActuatorSpec:
 
     Attributes
     ----------
-    capacity : float, N, optional
-        Force capacity |f| ≤ capacity of each device (MJCF ``ctrlrange`` on the command and ``forcerange`` on
-        the force). None: unlimited (the paper). The ASCE 20-storey benchmark's devices are sized per storey
-        at a few % of the storey weight; :meth:`with_capacity_ratio` helps state it that way.
+    capacity : float or tuple of float, N, optional
+        Force capacity |f_i| ≤ capacity of each device (MJCF ``ctrlrange`` on the command and ``forcerange``
+        on the force): one value for every device, or one per device (a tuple of n values, e.g. a share of
+        each storey's weight m_i g). None: unlimited (the paper). The ASCE 20-storey benchmark's devices are
+        sized per storey at a few % of the storey weight; :meth:`with_capacity_ratio` helps state it that way.
     time_constant : float, s, optional
         First-order actuator dynamics τ ḟ + f = f_cmd (``dyntype="filterexact" dynprm="τ"``, integrated
         exactly). None: instantaneous.
@@ -94,7 +105,7 @@ class ActuatorSpec:
         o = "ActuatorSpec"
         if self.placement not in PLACEMENTS:
             raise ValueError(f"{o}.placement must be one of {', '.join(PLACEMENTS)}; got {self.placement!r}")
-        object.__setattr__(self, "capacity", _positive_or_none(o, "capacity", self.capacity))
+        object.__setattr__(self, "capacity", _capacity(o, self.capacity))
         object.__setattr__(self, "time_constant", _positive_or_none(o, "time_constant", self.time_constant))
         object.__setattr__(self, "delay", _positive_or_none(o, "delay", self.delay, zero_ok=True))
         object.__setattr__(self, "stroke", _positive_or_none(o, "stroke", self.stroke))
@@ -124,11 +135,24 @@ class ActuatorSpec:
         """Validate against the physics step ``timestep`` s (before any simulation starts)."""
         self.delay_steps(timestep)
 
-    def with_capacity_ratio(self, ratio: float, weight: float) -> "ActuatorSpec":
-        """A copy with capacity = ``ratio`` × ``weight`` (N), e.g. 0.1 of a storey weight."""
+    def with_capacity_ratio(self, ratio: float, weight) -> "ActuatorSpec":
+        """A copy with capacity = ``ratio`` × ``weight`` (N), e.g. 0.1 of a storey weight; ``weight`` may be
+        one value or one per device (e.g. the storey weights m_i g, (n,) N)."""
         import dataclasses
 
-        return dataclasses.replace(self, capacity=float(ratio) * float(weight))
+        w = np.asarray(weight, float)
+        cap = float(ratio) * float(w) if w.ndim == 0 else tuple(float(ratio) * w.ravel())
+        return dataclasses.replace(self, capacity=cap)
+
+    def capacities(self, m: int) -> np.ndarray | None:
+        """The capacity of each of ``m`` devices, (m,) N (None: unlimited); an error naming ``capacity`` when
+        a per-device capacity does not have ``m`` values."""
+        if self.capacity is None:
+            return None
+        c = np.atleast_1d(np.asarray(self.capacity, float))
+        if c.size not in (1, m):
+            raise ValueError(f"ActuatorSpec.capacity has {c.size} values, expected 1 or {m} (one per device)")
+        return np.array(np.broadcast_to(c, (m,)))
 
     def command_map(self, n: int) -> np.ndarray:
         """T (m, n): device commands f = T U for the net storey forces U (m devices)."""
@@ -153,7 +177,12 @@ class ActuatorSpec:
     def describe(self) -> str:
         """One line for reports."""
         parts = [self.placement]
-        parts.append("unlimited" if self.capacity is None else f"capacity {self.capacity:.4g} N")
+        if self.capacity is None:
+            parts.append("unlimited")
+        elif isinstance(self.capacity, tuple):
+            parts.append("capacity " + ", ".join(f"{c:.4g}" for c in self.capacity) + " N")
+        else:
+            parts.append(f"capacity {self.capacity:.4g} N")
         if self.time_constant is not None:
             parts.append(f"lag τ = {self.time_constant:g} s")
         if self.delay > 0:

@@ -123,6 +123,7 @@ def building_xml(
         if force_limit is not None:
             raise ValueError("give the capacity either as force_limit or in devices (ActuatorSpec.capacity), not both")
         devices.check(timestep)
+        devices.capacities(1 if devices.placement == "amd" else n)  # one capacity, or one per device
         if devices.ideal:
             devices = None
     if sensors is not None:
@@ -284,9 +285,6 @@ def _amd_body_lines(devices, building_mass: float) -> list[str]:
 def _device_actuator_lines(n: int, devices, timestep: float, integrator: str) -> list[str]:
     """``u_i`` (ground / inter-storey) or ``u_amd``, with capacity, first-order lag and delay."""
     attrs = ""
-    if devices.capacity is not None:
-        c = _num(devices.capacity)
-        attrs += f' ctrlrange="-{c} {c}" forcerange="-{c} {c}"'  # the command saturates, and so does the force
     k = devices.delay_steps(timestep)
     if k:
         attrs += f' delay="{_num(devices.delay)}" nsample="{k}"'
@@ -303,7 +301,10 @@ def _device_actuator_lines(n: int, devices, timestep: float, integrator: str) ->
         targets = [(f"u_{i + 1}", f'tendon="drift_{i + 1}"') for i in range(n)]
     else:
         targets = [("u_amd", 'joint="amd_joint"')]
-    return [f'    <{kind} name="{name}" {target}{attrs}/>' for name, target in targets]
+    caps = devices.capacities(len(targets))  # the command saturates, and so does the force
+    ranges = [""] * len(targets) if caps is None else [
+        f' ctrlrange="-{_num(c)} {_num(c)}" forcerange="-{_num(c)} {_num(c)}"' for c in caps]  # fmt: skip
+    return [f'    <{kind} name="{name}" {target}{rng}{attrs}/>' for (name, target), rng in zip(targets, ranges)]
 
 
 def _measurement_sensor_lines(n: int, sensors, timestep: float) -> list[str]:

@@ -18,7 +18,7 @@ from dobc_mj.model.units import G
 
 __all__ = ["paper_figures", "compare_figure", "ida_figure", "fragility_figure", "save_figure", "save_figure_task",
            "save_compare_figure", "envelope", "validation_study_figure", "hysteresis_loops_figure",
-           "learning_curve_figure"]
+           "learning_curve_figure", "realism_figure"]
 
 
 def _subplots(*args, constrained_layout: bool = False, **kwargs):
@@ -457,4 +457,95 @@ def learning_curve_figure(rows: list[dict]) -> Figure:
     ax.set_ylabel("reward per step")
     ax.set_title("learning curve", fontsize=10)
     ax.grid(alpha=0.3)
+    return fig
+
+
+# ---------------------------------------------------------------------------------------------- realism
+def realism_figure(rows: list[dict], runs: dict, reference: dict, capacities, impairments) -> Figure:
+    """The paper job's realism section (:mod:`dobc_mj.jobs.realism`) in four panels.
+
+    (a) the map capacity × impairment: reduction of peak d4 in the valid cells, the failure class and time in
+    the failed ones (grey); (b) storey 1's applied force over m_1 g without impairment, per capacity (the
+    capacity as a dotted line); (c) d4 of the same runs against the uncontrolled building; (d) storey 1's force
+    in the ideal run and under each impairment, over the second of the ideal run's largest force.
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`~dobc_mj.jobs.realism.realism_section`'s rows.
+    runs : dict
+        (capacity, impairment) → a task result with ``t`` (N,) s, ``U1`` (N,) N, ``d4`` (N,) m, ``weight``
+        (n,) N.
+    reference : dict
+        The uncontrolled run's result (``t``, ``d4``).
+    capacities, impairments : sequence
+        The grid's rows (after the ideal one) and columns.
+    """
+    caps = [None, *capacities]
+    imps = list(impairments)
+    by_cell = {(r["capacity_ratio"], r["impairment"]): r for r in rows}
+    label = {c: "ideal" if c is None else f"{100 * c:g} %" for c in caps}
+    fig, axes = _subplots(2, 2, figsize=(12, 8), constrained_layout=True)
+    ax = axes[0, 0]
+    grid = np.full((len(caps), len(imps)), np.nan)
+    for i, c in enumerate(caps):
+        for j, name in enumerate(imps):
+            r = by_cell.get((c, name))
+            if r is None:
+                ax.text(j, i, "not run", ha="center", va="center", fontsize=8, color="0.5")
+            elif r["status"] != "ok":
+                ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, color="0.8"))
+                at = "" if r["failure_at_s"] is None else f"\n{r['failure_at_s']:.2f} s"
+                ax.text(j, i, f"{r['status']}{at}", ha="center", va="center", fontsize=8)
+            else:
+                grid[i, j] = r["attenuation_peak_d4_percent"]
+                ax.text(j, i, f"−{grid[i, j]:.0f} %", ha="center", va="center", fontsize=9)
+    im = ax.imshow(grid, cmap="Greens", vmin=0, vmax=100, aspect="auto")
+    fig.colorbar(im, ax=ax, label="reduction of peak d4 (%)")
+    ax.set_xticks(range(len(imps)), imps)
+    ax.set_yticks(range(len(caps)), [label[c] for c in caps])
+    ax.set_xlabel("impairment")
+    ax.set_ylabel("capacity (share of m_i g)")
+    ax.set_title("(a) valid runs: peak d4 reduction; grey: failed (class, time)", fontsize=9)
+
+    def status(c, name):
+        r = by_cell.get((c, name))
+        return "" if r is None or r["status"] == "ok" else f" ({r['status']})"
+
+    base = imps[0]
+    ax_u, ax_d = axes[0, 1], axes[1, 0]
+    _series(ax_d, reference["t"], 100 * reference["d4"], color="0.6", lw=0.8, label="uncontrolled")
+    for k, c in enumerate(caps):
+        run = runs.get((c, base))
+        if run is None:
+            continue
+        ls = "-" if not status(c, base) else "--"
+        _series(ax_u, run["t"], run["U1"] / run["weight"][0], color=f"C{k}", lw=0.7, ls=ls,
+                label=label[c] + status(c, base))  # fmt: skip
+        if c is not None:
+            ax_u.axhline(c, color=f"C{k}", ls=":", lw=0.8)
+            ax_u.axhline(-c, color=f"C{k}", ls=":", lw=0.8)
+        _series(ax_d, run["t"], 100 * run["d4"], color=f"C{k}", lw=0.7, ls=ls, label=label[c] + status(c, base))
+    ax_u.set_title(f"(b) storey 1's applied force, impairment: {base}", fontsize=9)
+    ax_u.set_ylabel("U1 / m_1 g")
+    ax_d.set_title(f"(c) storey 4, impairment: {base} (dashed: failed run)", fontsize=9)
+    ax_d.set_ylabel("d4 (cm)")
+    ax = axes[1, 1]
+    ideal = runs.get((None, base))
+    if ideal is not None:
+        k0 = int(np.argmax(np.abs(ideal["U1"])))
+        t0 = max(0.0, float(ideal["t"][k0]) - 0.5)
+        for j, name in enumerate(imps):
+            run = runs.get((None, name))
+            if run is None:
+                continue
+            on = (run["t"] >= t0) & (run["t"] <= t0 + 1.0)
+            ax.plot(run["t"][on], run["U1"][on] / run["weight"][0], color=f"C{j}", lw=0.8,
+                    label=name + status(None, name))  # fmt: skip
+    ax.set_title("(d) ideal actuators: storey 1's force per impairment (1 s)", fontsize=9)
+    ax.set_ylabel("U1 / m_1 g")
+    for ax in (ax_u, ax_d, axes[1, 1]):
+        ax.set_xlabel("t (s)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
     return fig
