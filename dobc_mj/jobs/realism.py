@@ -433,7 +433,7 @@ def _cell_text(row: dict) -> str:
 
 def _verdict_lines(cfg: RealismConfig, rows: list[dict]) -> list[str]:
     def where(sel) -> str:
-        return ", ".join(f"{r['capacity']} / {r['impairment']}" for r in sel) or "none"
+        return ", ".join(f"{r['capacity']} / {r['impairment']}" for r in sel) or "no cell"
 
     ok = [r for r in rows if r["status"] == "ok"]
     failed = [r for r in rows if r["status"] != "ok"]
@@ -536,6 +536,9 @@ def realism_section(config: RealismConfig, results, *, heading: str = "##"):
     md += [f"{h}# Verdicts re-evaluated", ""] + _verdict_lines(config, rows)
     md += ["", f"Uncontrolled peak d1 {100 * ref['peak_d'][0]:.2f} cm, d4 {100 * ref['peak_d'][-1]:.2f} cm. "
            f"CPU time of the section's {len(results)} runs: {cpu:.1f} s.", ""]  # fmt: skip
+    note = (f"DOBC+TSMC with real actuators and sensors: {rec['name']}, PGA {rec['pga_g']:.3f} g, "
+            f"{rec['duration_s']:.2f} s + {config.tail:g} s tail, ω0 on; "
+            + "; ".join(IMPAIRMENTS[n].describe(config) for n in config.impairments if n != "none"))
     fig = realism_figure(rows, {k: v for k, v in by_key.items() if k[1] is not None}, ref, config.capacities,
-                         config.impairments)  # fmt: skip
+                         config.impairments, note=note)  # fmt: skip
     return rows, "\n".join(md), fig

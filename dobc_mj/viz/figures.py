@@ -461,7 +461,8 @@ def learning_curve_figure(rows: list[dict]) -> Figure:
 
 
 # ---------------------------------------------------------------------------------------------- realism
-def realism_figure(rows: list[dict], runs: dict, reference: dict, capacities, impairments) -> Figure:
+def realism_figure(rows: list[dict], runs: dict, reference: dict, capacities, impairments, *,
+                   note: str | None = None) -> Figure:  # fmt: skip
     """The paper job's realism section (:mod:`dobc_mj.jobs.realism`) in four panels.
 
     (a) the map capacity × impairment: reduction of peak d4 in the valid cells, the failure class and time in
@@ -480,6 +481,8 @@ def realism_figure(rows: list[dict], runs: dict, reference: dict, capacities, im
         The uncontrolled run's result (``t``, ``d4``).
     capacities, impairments : sequence
         The grid's rows (after the ideal one) and columns.
+    note : str, optional
+        Printed as the figure's title (record, settings).
     """
     caps = [None, *capacities]
     imps = list(impairments)
@@ -526,7 +529,8 @@ def realism_figure(rows: list[dict], runs: dict, reference: dict, capacities, im
             ax_u.axhline(c, color=f"C{k}", ls=":", lw=0.8)
             ax_u.axhline(-c, color=f"C{k}", ls=":", lw=0.8)
         _series(ax_d, run["t"], 100 * run["d4"], color=f"C{k}", lw=0.7, ls=ls, label=label[c] + status(c, base))
-    ax_u.set_title(f"(b) storey 1's applied force, impairment: {base}", fontsize=9)
+    ax_u.set_xlim(0, min(12.0, float(reference["t"][-1])))
+    ax_u.set_title(f"(b) storey 1's applied force (first 12 s), impairment: {base}; dotted: capacity", fontsize=9)
     ax_u.set_ylabel("U1 / m_1 g")
     ax_d.set_title(f"(c) storey 4, impairment: {base} (dashed: failed run)", fontsize=9)
     ax_d.set_ylabel("d4 (cm)")
@@ -540,12 +544,15 @@ def realism_figure(rows: list[dict], runs: dict, reference: dict, capacities, im
             if run is None:
                 continue
             on = (run["t"] >= t0) & (run["t"] <= t0 + 1.0)
-            ax.plot(run["t"][on], run["U1"][on] / run["weight"][0], color=f"C{j}", lw=0.8,
-                    label=name + status(None, name))  # fmt: skip
+            top = name == base  # the unimpaired run on top of the others
+            ax.plot(run["t"][on], run["U1"][on] / run["weight"][0], color="k" if top else f"C{j}",
+                    lw=1.2 if top else 0.7, zorder=3 if top else 2, label=name + status(None, name))  # fmt: skip
     ax.set_title("(d) ideal actuators: storey 1's force per impairment (1 s)", fontsize=9)
     ax.set_ylabel("U1 / m_1 g")
     for ax in (ax_u, ax_d, axes[1, 1]):
         ax.set_xlabel("t (s)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
+    if note:
+        fig.suptitle(note, fontsize=9)
     return fig
