@@ -321,6 +321,8 @@ def add_paper_parser(subparsers):
     p.add_argument("--recordings", default="recordings", help="folder for the .rrd replays (default recordings)")
     p.add_argument("--no-replays", action="store_true", help="do not write Rerun replays")
     p.add_argument("--no-sweep", action="store_true", help="skip the robustness map (extra perturbation factors)")
+    p.add_argument("--no-realism", action="store_true",
+                   help="skip the realism section (DOBC+TSMC with actuator capacity, lag, delay and sensor noise)")
     p.add_argument("--building", default="paper", choices=tuple(BUILDINGS),
                    help="simulated building: the paper's linear frame (default) or a hysteretic variant; the "
                    "controller keeps the linear model")
@@ -351,7 +353,8 @@ def _cmd_paper(args) -> int:
         config = PaperConfig(record=record, duration=args.duration, timestep=args.timestep,
                              control_period=args.control_period, observer=args.observer, xi0=xi0,
                              force_limit=args.force_limit, replays=not args.no_replays, building=args.building,
-                             **({"sweep": ()} if args.no_sweep else {}))  # fmt: skip
+                             **({"sweep": ()} if args.no_sweep else {}),
+                             **({"realism": None} if args.no_realism else {}))  # fmt: skip
         print(f"dobc-mj paper: writing into {out.resolve()}")
         summary = run_paper(config, out, recordings=args.recordings, progress=True, executor=executor)
     print()

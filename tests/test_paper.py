@@ -87,3 +87,24 @@ def test_robustness_map_covers_every_factor_and_reading(paper_run):
     kc = next(r for r in rm if r["factor"] == -0.25 and r["reading"] == "KC")
     assert kc["diverged_at_s"] == summary["cases"]["KC-25pct"]["divergence"]["time"]
     assert "### Robustness map" in (out / "report.md").read_text()
+
+
+def test_realism_section_is_in_every_output(paper_run):
+    """The realism section's cells are in summary.json, its map and verdicts in the report, its figure saved; a
+    failed cell is reported by class and never scored."""
+    out, _, summary = paper_run
+    section = summary["realism"]
+    cells = {(c["capacity_ratio"], c["impairment"]): c for c in section["cells"]}
+    assert set(cells) >= {(None, "none"), (0.25, "none"), (0.1, "none"), (0.05, "none"), (None, "noise")}
+    for c in cells.values():
+        assert (c["status"] == "ok") == (c["attenuation_peak_d4_percent"] is not None)
+    assert cells[(0.05, "none")]["status"] == "controller request"  # the law asks for ~1.1 m_1 g
+    report = (out / "report.md").read_text()
+    assert "## Realism: DOBC+TSMC with real actuators and sensors" in report and "controller request" in report
+    assert "realism" in summary["figures"] and (out / summary["figures"]["realism"]).stat().st_size > 10_000
+
+
+def test_no_realism_skips_the_section(tmp_path):
+    assert main(["paper", "--duration", "0.5", "--no-sweep", "--no-realism", "--no-replays", "-o", str(tmp_path / "o")]) == 0
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert "realism" not in summary and summary["config"]["realism"] is None and "realism" not in summary["figures"]

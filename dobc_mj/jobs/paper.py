@@ -32,6 +32,8 @@ from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
 from dobc_mj.model.ground_motion import load_record
 from dobc_mj.evaluation.failures import classify_run
 from dobc_mj.evaluation.metrics import benchmark_criteria, response_metrics
+from dobc_mj.jobs.realism import FIGURE_NAME as REALISM_FIGURE, SUMMARY_KEY as REALISM_KEY
+from dobc_mj.jobs.realism import RealismConfig, realism_section, realism_tasks
 from dobc_mj.physics.simulation import ShearFrameSim, SimResult
 from dobc_mj.model.structure import Structure, paper_building
 from dobc_mj.model.units import G
@@ -85,6 +87,9 @@ class PaperConfig:
     building : str
         The simulated building (:data:`dobc_mj.model.structure.BUILDINGS`): ``"paper"`` (default) or a
         hysteretic variant such as ``"paper-bilinear"``; the controller and observer keep the linear frame.
+    realism : RealismConfig or None
+        The realism section (:mod:`dobc_mj.jobs.realism`: DOBC+TSMC with actuator capacity, lag, delay and
+        sensor noise, every run classified); None to skip. It always runs the paper's linear frame.
     """
 
     record: str = "elcentro"
@@ -99,6 +104,7 @@ class PaperConfig:
     replays: bool = True
     sweep: tuple = (-0.20, -0.10, -0.05, -0.02, 0.10, 0.25)
     building: str = "paper"
+    realism: RealismConfig | None = RealismConfig()
 
     def __post_init__(self):
         for name in ("duration", "timestep", "control_period", "force_limit"):
@@ -106,6 +112,8 @@ class PaperConfig:
             if (v is not None or name in ("timestep", "control_period")) and not (
                     isinstance(v, numbers.Real) and math.isfinite(v) and v > 0):  # fmt: skip
                 raise ValueError(f"PaperConfig.{name} must be a finite number > 0, got {v!r}")
+        if self.realism is not None and not isinstance(self.realism, RealismConfig):
+            raise TypeError(f"PaperConfig.realism must be a RealismConfig or None, got {type(self.realism).__name__}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -218,10 +226,11 @@ def _map_plan(config: PaperConfig) -> tuple[list[float], list[tuple[float, str]]
     return factors, todo
 
 
-def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[PaperCase], object, object, list]:
+def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[PaperCase], object, object, list, list]:
     """Every simulation of the job through ``executor`` (default: the local pool).
 
-    Returns the cases, the record, the observer design and the robustness map's extra rows (by plant).
+    Returns the cases, the record, the observer design, the robustness map's extra rows (by plant) and the
+    realism section's results.
     """
     from dobc_mj.control.registry import make_observer_design
     from dobc_mj.evaluation.executors import Executor, make_executor
@@ -238,17 +247,24 @@ def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[
         # uncontrolled runs (stepped by mujoco.rollout, nothing to compile) keep the other workers busy
         # meanwhile, and every later controlled run finds the kernel in the cache.
         order = [episodes[0]] + episodes[1::2] + episodes[2::2]
-        tasks = order + [_MapPlant(config, f, r) for f, r in todo]
-        results = ex.map(_run_task, tasks, desc="dobc-mj paper", unit="task", progress=progress)
+        real = [] if config.realism is None else realism_tasks(
+            config.realism, record=config.record, duration=config.duration, xi0=config.xi0,
+            timestep=config.timestep, control_period=config.control_period, observer=config.observer)
+        plants = [_MapPlant(config, f, r) for f, r in todo]
+        # the section's slowest runs (its sensed ones) early, so that they do not finish alone at the end
+        tasks = order[:1] + real[:1] + order[1:] + real[1:] + plants
+        results = dict(zip(map(id, tasks), ex.map(_run_task, tasks, desc="dobc-mj paper", unit="task",
+                                                  progress=progress)))  # fmt: skip
     finally:
         if own:
             ex.close()
-    runs = dict(zip(((e.factor, e.reading, e.controlled) for e in order), results[: len(order)]))
+    runs = {(e.factor, e.reading, e.controlled): results[id(e)] for e in order}
     base = _plant_base(config)
     out = [PaperCase(key, label, f, r, base if f == 0 else base.perturbed(f, r), runs[(f, r, False)],
                      runs[(f, r, True)]) for key, label, f, r in specs]  # fmt: skip
-    extra = results[len(order):]
-    return out, motion, design, extra
+    extra = [results[id(t)] for t in plants]
+    realism = [results[id(t)] for t in real]
+    return out, motion, design, extra, realism
 
 
 def _robustness_map(config: PaperConfig, cases: list[PaperCase], extra: list[dict]) -> list[dict]:
@@ -483,7 +499,7 @@ def _pct(x) -> str:
 
 
 # ------------------------------------------------------------------------------------------- report
-def _report(summary: dict, figures: dict[str, str]) -> str:
+def _report(summary: dict, figures: dict[str, str], realism_md: str = "") -> str:
     cfg = summary["config"]
     lines = [
         "# DOBC+TSMC on the paper's four-storey frame — reproduction report",
@@ -549,6 +565,8 @@ def _report(summary: dict, figures: dict[str, str]) -> str:
                              else f"stable, peak d4 {100 * r['peak_d4_m']:.2f} cm")
             lines.append(f"| {f:+.0%} | " + " | ".join(cells) + " |")
         lines.append("")
+    if realism_md:
+        lines += [realism_md, ""]
     th = summary["theorem2"]
     if not th:  # the nominal controlled run diverged
         lines += ["## Theorem 2 on the nominal run", "", "* Not evaluated: the nominal controlled run diverged.", ""]
@@ -653,7 +671,7 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
 
 
 def _run(config: PaperConfig, folder: Path, replay_folder, progress: bool, executor, start: float) -> dict:
-    cases, motion, design, extra = _simulate(config, progress, executor)
+    cases, motion, design, extra, realism = _simulate(config, progress, executor)
     robustness = _robustness_map(config, cases, extra) if config.sweep else []
     by_key = {c.key: c for c in cases}
     nom = by_key["nominal"]
@@ -684,13 +702,18 @@ def _run(config: PaperConfig, folder: Path, replay_folder, progress: bool, execu
     }
     if nom.plant.hysteresis is not None:  # a yielding building: ductility and J7–J10 of every case
         summary["hysteresis"] = _hysteresis_summary(cases)
+    section = None
+    if config.realism is not None:
+        rows_r, md, fig = realism_section(config.realism, realism, heading="##")
+        summary[REALISM_KEY] = {"config": config.realism.to_dict(), "cells": rows_r}
+        section = (md, fig)
     summary["wall_time_s"] = time.perf_counter() - start
-    _write_outputs(summary, folder, cases, th2, config, motion, replay_folder, executor)
+    _write_outputs(summary, folder, cases, th2, config, motion, replay_folder, executor, section)
     return summary
 
 
 def _write_outputs(summary: dict, folder: Path, cases, th2: dict, config: PaperConfig, motion, replay_folder,
-                   executor) -> None:  # fmt: skip
+                   executor, realism=None) -> None:  # fmt: skip
     """Results first (summary.json, report.md), then the extras (figures, replays), all into a temporary
     folder that becomes ``folder`` when complete (:func:`dobc_mj.atomic.atomic_folder`). A failing extra is
     recorded in ``summary["failed_extras"]`` (and the report) instead of losing the results."""
@@ -699,7 +722,7 @@ def _write_outputs(summary: dict, folder: Path, cases, th2: dict, config: PaperC
 
     def write_results(tmp: Path) -> None:
         (tmp / "summary.json").write_text(json.dumps(jsonable(summary), indent=2, allow_nan=False) + "\n")
-        (tmp / "report.md").write_text(_report(summary, summary["figures"]))
+        (tmp / "report.md").write_text(_report(summary, summary["figures"], "" if realism is None else realism[0]))
 
     with atomic_folder(folder) as tmp:
         write_results(tmp)
@@ -714,6 +737,8 @@ def _write_outputs(summary: dict, folder: Path, cases, th2: dict, config: PaperC
                 drawn["hysteresis_loops.png"] = hysteresis_loops_figure(
                     {"uncontrolled": nom.uncontrolled, "DOBC+TSMC": nom.controlled}, nom.plant,
                     title=f"{nom.plant.name}: storey force vs drift (nominal case)")
+            if realism is not None:
+                drawn[REALISM_FIGURE] = realism[1]
             extras += [("figures", name, save_figure, (fig, tmp / name)) for name, fig in drawn.items()]
         except Exception as exc:  # noqa: BLE001 - an extra: report it, keep the results
             failed["figures"] = f"{type(exc).__name__}: {exc}"
