@@ -226,3 +226,46 @@ def test_only_the_exact_linear_laws_offer_a_compiled_law(paper):
         c.reset(1e-3)
         assert c.compiled_law() is None
     assert make_controller("lqr", paper).compiled_law() is None  # not reset: no control period yet
+
+
+@needs_jit
+@pytest.mark.parametrize("name", ["dobc-tsmc", "dobc-lqr"])
+@pytest.mark.parametrize("delay", [0.0, 0.002])
+def test_compiled_loop_reads_the_noisy_sensors_like_the_python_loop(paper, ground, name, delay):
+    """A state-feedback law fed by the d_i, v_i sensors (noise, delay): the compiled kernel reads them after a
+    forward pass with the same seeded noise as ShearFrameSim.measure, so it equals the Python loop."""
+    from dobc_mj.model.devices import SensorSpec
+
+    sensors = SensorSpec(noise_disp=1e-3, noise_vel=7.5e-3, delay=delay, seed=7, state_from_sensors=True)
+    exo = paper_exosystem()
+    runs = []
+    for compiled in (True, False):
+        sim = ShearFrameSim(paper, sensors=sensors, compiled=compiled)
+        runs.append(sim.run(ground, controller=make_controller(name, paper), exosystem=exo, control_period=0.002))
+    r_c, r_p = runs
+    assert r_c.compiled_periods == r_c.t.size - 1 and r_p.compiled_periods == 0
+    for key in ("d", "d_dot", "acc_abs", "U"):
+        assert rel(getattr(r_c, key), getattr(r_p, key)) <= 1e-12, key
+    for key in ("d", "v"):
+        # the same noise: equal up to the states' round-off (a noise draw out of step would differ by ~1e-3)
+        np.testing.assert_allclose(r_c.measurements[key], r_p.measurements[key], rtol=0, atol=1e-12)
+    assert np.std(r_c.measurements["d"][:, 0] - r_c.d[:, 0]) > 5e-4  # the law really read noisy sensors
+    for key, val in r_p.diagnostics.items():
+        assert np.max(np.abs(r_c.diagnostics[key] - val)) <= 1e-9 * max(np.max(np.abs(val)), 1.0), key
+
+
+@needs_jit
+def test_a_noisy_compiled_run_that_stops_hands_the_noise_stream_back_in_step(paper, ground):
+    """The kernel stops where the divergence rule must look; the Python loop goes on with the generator
+    where it would have been, so the divergence and every reading before it are the Python loop's."""
+    from dobc_mj.model.devices import SensorSpec
+
+    sensors = SensorSpec(noise_disp=1e-3, noise_vel=7.5e-3, seed=3, state_from_sensors=True)
+    plant = paper.perturbed(-0.3)  # DOBC+TSMC diverges after ~1.8 s
+    runs = [ShearFrameSim(plant, sensors=sensors, compiled=c).run(ground, controller=make_controller("dobc-tsmc", paper),
+                                                                  exosystem=paper_exosystem()) for c in (True, False)]  # fmt: skip
+    r_c, r_p = runs
+    assert r_c.divergence is not None and r_c.divergence.time == r_p.divergence.time
+    assert 0 < r_c.compiled_periods <= r_c.t.size  # the kernel ran until the rule had to look
+    for key in ("d", "v"):
+        np.testing.assert_allclose(r_c.measurements[key], r_p.measurements[key], rtol=0, atol=1e-9)

@@ -251,8 +251,7 @@ def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[
             config.realism, record=config.record, duration=config.duration, xi0=config.xi0,
             timestep=config.timestep, control_period=config.control_period, observer=config.observer)
         plants = [_MapPlant(config, f, r) for f, r in todo]
-        # the section's slowest runs (its sensed ones) early, so that they do not finish alone at the end
-        tasks = order[:1] + real[:1] + order[1:] + real[1:] + plants
+        tasks = order[: len(specs) + 1] + real + order[len(specs) + 1 :] + plants
         results = dict(zip(map(id, tasks), ex.map(_run_task, tasks, desc="dobc-mj paper", unit="task",
                                                   progress=progress)))  # fmt: skip
     finally:

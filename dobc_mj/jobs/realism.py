@@ -65,7 +65,7 @@ class Impairment:
         ``actuator(config) -> dict`` of :class:`~dobc_mj.model.devices.ActuatorSpec` fields (capacity apart).
     sensors : callable
         ``sensors(config) -> SensorSpec or None``: the instruments a full-state controller reads (None: the
-        true, noiseless state). A run with sensors goes through the simulation's Python loop (slower).
+        true, noiseless state); the simulation's compiled kernel reads them as ``ShearFrameSim.measure`` does.
     describe : callable
         ``describe(config) -> str``: one line for tables.
     """
@@ -165,8 +165,7 @@ class RealismConfig:
     impaired_at : tuple of (float or None)
         The rows (capacities; None: the ideal actuators) in which the impairments other than ``"none"`` run;
         the other rows run ``"none"`` only. Default: the ideal row only — every capacity row of the default
-        grid already fails by ``controller request`` unimpaired (the law asks for 1.1 m_1 g), and a noisy run
-        goes through the simulation's Python loop (~10 × the compiled kernel's cost).
+        grid already fails by ``controller request`` unimpaired (the law asks for 1.1 m_1 g).
     tail : float, s
         Free vibration after the record for the settling test (0: no test); at least two of the criteria's
         settling windows. Default: ``compare``'s (:data:`dobc_mj.evaluation.compare.DEFAULT_TAIL`).
@@ -344,7 +343,7 @@ class RealismTask:
 def realism_tasks(config: RealismConfig, *, record: str = "elcentro", duration: float | None = None,
                   xi0=tuple(float(x) for x in DEFAULT_XI0), timestep: float = 1e-3, control_period: float = 1e-3,
                   observer: str = "paper") -> list[RealismTask]:  # fmt: skip
-    """The section's runs as picklable tasks (``task.run()``), the slowest first.
+    """The section's runs as picklable tasks (``task.run()``), the sensed ones first.
 
     Parameters
     ----------

@@ -69,10 +69,11 @@ def _load():
         try:
             lib = ctypes.CDLL(path)  # already loaded by the bindings: the same library, the same globals
             addr = ctypes.cast(lib.mj_step, ctypes.c_void_p).value
+            fwd = ctypes.cast(lib.mj_forward, ctypes.c_void_p).value
         except (OSError, AttributeError):
             continue
-        if addr:
-            _STATE["ok"] = int(addr)
+        if addr and fwd:
+            _STATE["ok"], _STATE["forward"] = int(addr), int(fwd)
             break
     return _STATE["ok"]
 
@@ -85,6 +86,11 @@ def available() -> bool:
 def _mj_step_py(step, m, d):
     """The plain path's physics call: ``m``, ``d`` are the MjModel and MjData themselves (``step`` unused)."""
     mujoco.mj_step(m, d)
+
+
+def _mj_forward_py(fwd, m, d):
+    """The plain path's forward pass (``fwd`` unused), as :meth:`ShearFrameSim.measure` does before reading."""
+    mujoco.mj_forward(m, d)
 
 
 # mj_step's address is an argument (not a ctypes global) so that numba can cache the kernels on disk.
@@ -105,12 +111,15 @@ if numba is not None:
             return context.get_dummy_value()
 
         return numba.types.void(numba.types.intp, numba.types.intp, numba.types.intp), codegen
+
+    _call_mj_forward = _call_mj_step  # the same call through another address (mj_forward's)
 else:  # plain Python: the same functions, uncompiled
 
     def _njit(f):
         return f
 
     _call_mj_step = _mj_step_py
+    _call_mj_forward = _mj_forward_py
 
 
 @_njit
@@ -337,9 +346,9 @@ def _requests_stop(U, lo, hi, max_force):
 
 @_njit
 def _close_period(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, lo, hi, a, slope, w0, sub, k,
-                  has_obs, st, ist, x, xi, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxi, smp):  # fmt: skip
-    # Commit a compiled law's period k: its state (ξ̂, x_k), the rows at t_k, the physics of the period with U
-    # held, and the force applied as the observer's next input (Controller.applied).
+                  has_obs, st, ist, x, xm, xi, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxi, smp):  # fmt: skip
+    # Commit a compiled law's period k: its state (ξ̂, the x_k it read: xm), the rows at t_k (the true x), the
+    # physics of the period with U held, and the force applied as the observer's next input (Controller.applied).
     n = lay[0]
     nx = 2 * n
     q = xi.shape[0]
@@ -348,7 +357,7 @@ def _close_period(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, lo
             st[r] = xi[r]
             dxi[k, r] = xi[r]
     for j in range(nx):
-        st[q + j] = x[j]
+        st[q + j] = xm[j]
     ist[0] = 1
     for i in range(n):
         od[k, i] = x[i]
@@ -377,16 +386,32 @@ def _read_state(lay, qpos, qvel, x):
 
 
 @_njit
+def _controller_view(fwd, mp, dp, sens, sadr, nz, om, k, x, xm):
+    # What the controller reads at period k: the true state x, or (sadr given) the d_i, v_i sensors after a
+    # forward pass plus the testbed's noise row k, as ShearFrameSim.measure gives them (recorded in om).
+    if sadr.shape[0] == 0:
+        for j in range(x.shape[0]):
+            xm[j] = x[j]
+        return
+    _call_mj_forward(fwd, mp, dp)
+    for j in range(sadr.shape[0]):
+        xm[j] = sens[sadr[j]] + nz[k, j]
+        om[k, j] = xm[j]
+
+
+@_njit
 def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, lo, hi, a, slope, w0, sub,
-             k0, k1, limit, max_force, ckp, cki, ckv, mdiag, mpt, mix, mval, g, rho, has_obs, H, V, st, ist,
-             od, ov, ogd, ogv, oacc, odr, oga, oU, ow, ds, dU, dw, dxi):  # fmt: skip
+             k0, k1, limit, max_force, fwd, sadr, nz, om, ckp, cki, ckv, mdiag, mpt, mix, mval, g, rho, has_obs,
+             H, V, st, ist, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, ds, dU, dw, dxi):  # fmt: skip
     # Control periods k0 … k1−1 of the closed loop (ShearFrameSim.run) with TSMCController.__call__ (and
     # DisturbanceObserver.update) inlined. st = [ξ̂ (q), x_{k−1} (2n), U held (n)], ist = [started].
+    # The law reads x (the true state) or its sensors (_controller_view: sadr, nz, om).
     # Returns the first period not done: k1, or the period where anything unusual must go to Python.
     n = lay[0]
     q = V.shape[1]
     beta, gam, gam2, inv_bg, K1, K2 = g[0], g[1], g[2], g[3], g[4], g[5]
     x = np.empty(2 * n)
+    xt = np.empty(2 * n)
     xi = np.empty(q)
     w = np.empty(n)
     s = np.empty(n)
@@ -396,9 +421,10 @@ def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
     U = np.empty(n)
     smp = np.empty(4 * n + 1)
     for k in range(k0, k1):
-        _read_state(lay, qpos, qvel, x)
-        if needs_check(x[:n], warn, limit):
+        _read_state(lay, qpos, qvel, xt)
+        if needs_check(xt[:n], warn, limit):
             return k
+        _controller_view(fwd, mp, dp, sens, sadr, nz, om, k, xt, x)
         _observe(has_obs, H, V, st, ist, x, xi, w)
         # TSMC law (14), in the order of TSMCController.__call__
         for i in range(n):
@@ -430,27 +456,29 @@ def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
         for i in range(n):
             ds[k, i] = s[i]
         _close_period(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, lo, hi, a, slope, w0, sub, k,
-                      has_obs, st, ist, x, xi, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxi, smp)  # fmt: skip
+                      has_obs, st, ist, xt, x, xi, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxi, smp)  # fmt: skip
     return k1
 
 
 @_njit
 def linear_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, lo, hi, a, slope, w0, sub,
-               k0, k1, limit, max_force, Fd, Fv, has_obs, H, V, st, ist, od, ov, ogd, ogv, oacc, odr, oga, oU,
-               ow, dU, dw, dxi):  # fmt: skip
+               k0, k1, limit, max_force, fwd, sadr, nz, om, Fd, Fv, has_obs, H, V, st, ist, od, ov, ogd, ogv,
+               oacc, odr, oga, oU, ow, dU, dw, dxi):  # fmt: skip
     # Control periods k0 … k1−1 of the closed loop with a linear state feedback U = F_d d + F_v ḋ − ω̂0
     # (LQR, H∞, and DOBC+LQR with the observer (6)–(7)), as their __call__ computes it; as tsmc_run otherwise.
     n = lay[0]
     q = V.shape[1]
     x = np.empty(2 * n)
+    xt = np.empty(2 * n)
     xi = np.empty(q)
     w = np.empty(n)
     U = np.empty(n)
     smp = np.empty(4 * n + 1)
     for k in range(k0, k1):
-        _read_state(lay, qpos, qvel, x)
-        if needs_check(x[:n], warn, limit):
+        _read_state(lay, qpos, qvel, xt)
+        if needs_check(xt[:n], warn, limit):
             return k
+        _controller_view(fwd, mp, dp, sens, sadr, nz, om, k, xt, x)
         _observe(has_obs, H, V, st, ist, x, xi, w)
         for i in range(n):
             acc_d = 0.0
@@ -462,12 +490,12 @@ def linear_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn,
         if _requests_stop(U, lo, hi, max_force):
             return k
         _close_period(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, lo, hi, a, slope, w0, sub, k,
-                      has_obs, st, ist, x, xi, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxi, smp)  # fmt: skip
+                      has_obs, st, ist, xt, x, xi, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxi, smp)  # fmt: skip
     return k1
 
 
 _KERNELS = ("pairwise_sum", "advance", "needs_check", "reward_terms", "env_step", "_observe", "_requests_stop",
-            "_close_period", "_read_state", "tsmc_run", "linear_run")
+            "_close_period", "_read_state", "_controller_view", "tsmc_run", "linear_run")
 _PLAIN: dict = {}
 
 
@@ -479,6 +507,7 @@ def _plain_functions() -> dict:
         else:
             g = dict(globals())
             g["_call_mj_step"] = _mj_step_py
+            g["_call_mj_forward"] = _mj_forward_py
             for k in _KERNELS:
                 f = globals()[k].py_func
                 g[k] = types.FunctionType(f.__code__, g, k, f.__defaults__, f.__closure__)
@@ -516,9 +545,10 @@ class SimKernel:
         self.compiled = addr is not None
         if self.compiled:
             self._step, self._mp, self._dp = addr, int(model._address), int(data._address)
+            self._fwd = _STATE["forward"]
             self.fn = _compiled_functions()
         else:
-            self._step, self._mp, self._dp = 0, model, data
+            self._step, self._mp, self._dp, self._fwd = 0, model, data, 0
             self.fn = _plain_functions()
         self.n = layout.n
         self.lay = layout.packed()
@@ -553,27 +583,32 @@ class SimKernel:
         return bool(self.fn["needs_check"](d, self.warn, limit))
 
     def run_law(self, law, episode, k0: int, k1: int, limit: float, out: dict, rows: dict, state: np.ndarray,
-                started: np.ndarray) -> int:  # fmt: skip
+                started: np.ndarray, view=None) -> int:  # fmt: skip
         """Periods k0 … k1−1 of a closed loop with a compiled ``law`` (:class:`~dobc_mj.control.base.CompiledLaw`);
         fills ``out`` (the run's rows) and ``rows`` (the law's signals), updates ``state``/``started`` in
-        place; returns the first period not done (< k1 where the divergence rule must look)."""
-        return LAW_KERNELS[law.kind](self, law, episode, k0, k1, limit, out, rows, state, started)
+        place; returns the first period not done (< k1 where the divergence rule must look).
+
+        ``view`` = (sensor addresses (2n,), noise (N, 2n), readings out (N, 2n)): the law reads the d_i, v_i
+        sensors plus the noise instead of the true state (None: the true state)."""
+        if view is None:
+            view = (np.zeros(0, np.int64), np.zeros((0, 0)), np.zeros((0, 0)))
+        return LAW_KERNELS[law.kind](self, law, episode, k0, k1, limit, out, rows, state, started, view)
 
 
-def _run_tsmc(kern: SimKernel, law, episode, k0, k1, limit, out, rows, state, started) -> int:
+def _run_tsmc(kern: SimKernel, law, episode, k0, k1, limit, out, rows, state, started, view) -> int:
     dxi = rows.get("xi_hat", np.zeros((0, 0)))
     return kern.fn["tsmc_run"](kern._step, kern._mp, kern._dp, kern.lay, *kern.views, kern.warn, kern.lo, kern.hi,
                                episode.a, episode.slope, episode.w0_rows, episode.sub, k0, k1, limit, MAX_FORCE,
-                               *law.params, state, started, out["d"], out["d_dot"], out["ground_disp"],
+                               kern._fwd, *view, *law.params, state, started, out["d"], out["d_dot"], out["ground_disp"],
                                out["ground_vel"], out["acc_abs"], out["drift"], out["ground_acc"], out["U"],
                                out["omega0"], rows["s"], rows["U"], rows["omega0_hat"], dxi)  # fmt: skip
 
 
-def _run_linear(kern: SimKernel, law, episode, k0, k1, limit, out, rows, state, started) -> int:
+def _run_linear(kern: SimKernel, law, episode, k0, k1, limit, out, rows, state, started, view) -> int:
     dxi = rows.get("xi_hat", np.zeros((0, 0)))
     return kern.fn["linear_run"](kern._step, kern._mp, kern._dp, kern.lay, *kern.views, kern.warn, kern.lo,
                                  kern.hi, episode.a, episode.slope, episode.w0_rows, episode.sub, k0, k1, limit,
-                                 MAX_FORCE, *law.params, state, started, out["d"], out["d_dot"], out["ground_disp"],
+                                 MAX_FORCE, kern._fwd, *view, *law.params, state, started, out["d"], out["d_dot"], out["ground_disp"],
                                  out["ground_vel"], out["acc_abs"], out["drift"], out["ground_acc"], out["U"],
                                  out["omega0"], rows["U"], rows["omega0_hat"], dxi)  # fmt: skip
 

@@ -729,9 +729,9 @@ class ShearFrameSim:
         wants = tuple(getattr(controller, "wants", ()) or ())
         # full-state controllers fed by the d_i, v_i sensors instead of the true state (SensorSpec)
         sensed = controller is not None and not wants and self.sensors is not None and self.sensors.state_from_sensors
-        k0 = 0 if wants or sensed else self._run_compiled(controller, out, diagnostics, bar)
-        limit = self.divergence_limit
         meas = {}
+        k0 = 0 if wants else self._run_compiled(controller, out, diagnostics, bar, meas if sensed else None)
+        limit = self.divergence_limit
         for k in range(k0, nctrl):
             dk = d.qpos[lay.qadr]
             vk = d.qvel[lay.vadr]
@@ -800,23 +800,37 @@ class ShearFrameSim:
         res.compiled_periods = k0
         return res
 
-    def _run_compiled(self, controller, out, diagnostics, bar) -> int:
+    def _run_compiled(self, controller, out, diagnostics, bar, meas=None) -> int:
         """Run what a compiled kernel can of the episode (a controller offering a
         :meth:`~dobc_mj.control.base.Controller.compiled_law`); return the first period left to the Python
-        loop (0 when no kernel applies, ``nctrl`` when it ran the whole episode)."""
+        loop (0 when no kernel applies, ``nctrl`` when it ran the whole episode).
+
+        ``meas`` (a dict to fill with the ``"d"``, ``"v"`` readings): the law reads the sensors as
+        :meth:`measure` gives them — the noise drawn from this episode's generator in the same order, so the
+        run equals the Python loop's, and the generator is left where the Python loop would leave it."""
         kern = self.kernel
         law = None if controller is None or not kern.compiled or self._T is not None else controller.compiled_law()
         if law is None:
             return 0
-        nctrl = self.nctrl
+        nctrl, n = self.nctrl, self.n
         rows = {key: np.zeros((nctrl + 1, width)) for key, width in law.rows.items()}
+        view = None
+        if meas is not None:  # the d_i, v_i sensors plus noise: measure(("d", "v")) once a period
+            (adr_d, std_d), (adr_v, std_v) = self._reading("d"), self._reading("v")
+            stds = np.concatenate((np.full(n, std_d), np.full(n, std_v)))
+            cols = np.flatnonzero(stds > 0)  # measure() draws d's noise, then v's, each period
+            rng_state = self._rng.bit_generator.state
+            noise = np.zeros((nctrl, 2 * n))
+            if cols.size:
+                noise[:, cols] = stds[cols] * self._rng.standard_normal((nctrl, cols.size))
+            view = (np.concatenate((adr_d, adr_v)).astype(np.int64), noise, np.zeros((nctrl + 1, 2 * n)))
         started, state = controller.export_state()
         flag = np.array([1 if started else 0], np.int64)
         chunk = nctrl if bar is None else max(1, nctrl // 50)
         k = 0
         while k < nctrl:
             k1 = min(nctrl, k + chunk)
-            kd = kern.run_law(law, self.episode, k, k1, self.divergence_limit, out, rows, state, flag)
+            kd = kern.run_law(law, self.episode, k, k1, self.divergence_limit, out, rows, state, flag, view)
             if bar is not None:
                 bar.update(kd - k)
             k = kd
@@ -824,11 +838,20 @@ class ShearFrameSim:
                 break
         self.k = k
         out["U_request"][:k] = rows["U"][:k]
+        seen_d, seen_v = out["d"], out["d_dot"]  # what the law read
+        if view is not None:
+            read = view[2]
+            meas["d"], meas["v"] = read[:, :n].copy(), read[:, n:].copy()
+            seen_d, seen_v = meas["d"], meas["v"]
+            if k < nctrl:  # the Python loop goes on from period k: the generator as after k periods
+                self._rng.bit_generator.state = rng_state
+                if cols.size and k:
+                    self._rng.standard_normal((k, cols.size))
         if k > 0:  # leave the controller, and the logs, as its own calls would have
             last = {key: arr[k - 1].copy() for key, arr in rows.items()}
-            last["x"] = np.concatenate((out["d"][k - 1], out["d_dot"][k - 1]))
+            last["x"] = np.concatenate((seen_d[k - 1], seen_v[k - 1]))
             controller.import_state(bool(flag[0]), state, last)
-            parts = controller.compiled_diagnostics(out["d"][:k], out["d_dot"][:k], {key: arr[:k] for key, arr in rows.items()})
+            parts = controller.compiled_diagnostics(seen_d[:k], seen_v[:k], {key: arr[:k] for key, arr in rows.items()})
             for key, val in parts.items():
                 arr = rows.get(key)
                 if arr is None:
