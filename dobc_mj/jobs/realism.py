@@ -440,7 +440,9 @@ def _verdict_lines(cfg: RealismConfig, rows: list[dict]) -> list[str]:
 
     def verdict(key: str) -> str:
         yes = [r for r in ok if r["verdicts"][key]]
-        return f"holds in {where(yes)}; does not hold in {where([r for r in ok if r not in yes])}{unevaluable}."
+        no = [r for r in ok if r not in yes]
+        parts = ([f"holds in {where(yes)}"] if yes else []) + ([f"does not hold in {where(no)}"] if no else [])
+        return "; ".join(parts or ["no valid cell"]) + f"{unevaluable}."
 
     lines = [
         f"* **Runs that are results**: {len(ok)} of {len(rows)} cells"
