@@ -21,6 +21,7 @@ from gymnasium import spaces
 
 from dobc_mj.control.base import Controller
 from dobc_mj.control.registry import make_controller
+from dobc_mj.model.devices import ActuatorSpec, SensorSpec
 from dobc_mj.model.disturbance import Exosystem, paper_exosystem
 from dobc_mj.model.ground_motion import DEFAULT_RECORD, GroundMotion, is_generator_spec
 from dobc_mj.evaluation.episode import DEFAULT_SPEC, EpisodeDistribution, EpisodeSpec, load_motion
@@ -102,6 +103,18 @@ class ShearFrameEnv(gymnasium.Env):
     |-------|------------------------------------------|-----|-----|---------------------|------|
     | i − 1 | force on storey i (i = 1 … n), U_i / F_i | -1  | 1   | ``u_i`` on ``x_i``  | 1 (× F_i N) |
 
+    With ``devices`` (an :class:`~dobc_mj.model.devices.ActuatorSpec` with a finite ``capacity``) each action
+    entry commands one device as a fraction of its capacity, f_l = a_l · capacity, written to its MuJoCo
+    actuator (which applies the capacity, lag and delay of the spec):
+
+    | placement       | shape  | action entry l                              | XML element |
+    |-----------------|--------|---------------------------------------------|-------------|
+    | ``ground``      | (n,)   | device on storey l against the ground       | ``u_l`` on joint ``x_l`` |
+    | ``interstorey`` | (n,)   | device between floors l−1 and l (+f_l on l, −f_l on l−1) | ``u_l`` on tendon ``drift_l`` |
+
+    The net storey forces they deliver are U = S f (``ActuatorSpec.force_map``), reported as ``info["U"]``;
+    the device forces themselves as ``info["device_force"]``. The active mass damper is not available in the env.
+
     ## Observation Space
 
     ``Box(-bound, bound, (2n [+1] [+n],), float64)``, in this order (the default has the first 2n entries only),
@@ -119,6 +132,14 @@ class ShearFrameEnv(gymnasium.Env):
 
     (i = 1 … n; ``d_i``, ``v_i`` are jointpos/jointvel sensors, ``ground_acc``, ``acc_i`` accelerometers.)
 
+    With ``sensors`` (a :class:`~dobc_mj.model.devices.SensorSpec`) every channel is what the instruments give:
+    the MuJoCo sensors ``meas_d_i``, ``meas_v_i``, ``meas_ground_acc``, ``meas_acc_i`` with the spec's delay
+    and sampling interval (MuJoCo's ``delay``/``interval``), plus white Gaussian noise of the spec's standard
+    deviations (``noise_disp`` on d, ``noise_vel`` on ḋ, ``noise_acc`` on the accelerations), read through
+    :meth:`ShearFrameSim.measure <dobc_mj.physics.simulation.ShearFrameSim.measure>`. The noise is drawn from a
+    generator seeded by the env's reset seed (``SensorSpec.seed`` is not used): the same seed gives the same
+    episode. ``obs_noise_std`` / ``obs_delay`` must then stay 0.
+
     All channels are sampled at the time t_k of the observation. The accelerations at t_k are those with the
     previous force U_{k−1} still held (what an accelerometer reads just before the new command; U = 0 at
     reset). ``obs_noise_std`` adds independent Gaussian noise (std per channel, in the channel's unit, from
@@ -133,7 +154,8 @@ class ShearFrameEnv(gymnasium.Env):
       t_{k+1}, the state the action led to (h_i storey height; drift_ratio_ref default 0.005);
     - ``reward_acc`` = −acc_weight · mean_i (ẍa,i / acc_ref)², the absolute accelerations at t_k with the
       new force U_k applied (its instantaneous effect; acc_ref default 1 m/s²);
-    - ``reward_ctrl`` = −ctrl_weight · mean_i (U_i / F_i)², U the force applied over [t_k, t_{k+1}).
+    - ``reward_ctrl`` = −ctrl_weight · mean_i (U_i / F_i)², U the force applied over [t_k, t_{k+1}) (with
+      ``devices``: mean_l (f_l / capacity)² of the device forces).
 
     Defaults: drift_weight = 1, acc_weight = 1, ctrl_weight = 0.1. Uncontrolled under El Centro (default settings) the
     drift and acceleration terms average −0.42 and −2.64 per step: the acceleration term is 86 % of the penalty.
@@ -176,7 +198,7 @@ class ShearFrameEnv(gymnasium.Env):
     | ``perturbation_which`` | "MCK", "KC", "M" | "MCK" | which matrices are perturbed |
     | ``disturbance``      | bool or Exosystem | True | exogenous ω0 (True: the paper's W, V), as in ``compare`` |
     | ``xi0``              | (q,) or None | None → ones | ξ(0) of the exosystem |
-    | ``spec``             | EpisodeSpec or None | None | replaces every episode argument above (record … xi0, control_period, timestep, force_limit) |
+    | ``spec``             | EpisodeSpec or None | None | replaces every episode argument above (record … xi0, control_period, timestep, force_limit) and ``devices``, ``sensors`` |
     | ``distribution``     | dict or EpisodeDistribution | None | draw every episode (``reset``) from it with ``self.np_random`` |
     | ``observation``      | "si" or "normalised" | "si" | observation units (see Observation Space) |
     | ``reward_preset``    | None, "default", "drift" | None | replaces the three reward weights |
@@ -192,6 +214,8 @@ class ShearFrameEnv(gymnasium.Env):
     | ``width``, ``height``| int | 640, 480 | image size (≤ 1280 × 720) |
     | ``render_magnification`` | float | 1.0 | drawing only: displacements relative to the ground × this |
     | ``compiled`` | bool | True | step in the compiled kernels (False: the same step as plain Python, bitwise equal, slower) |
+    | ``devices``  | ActuatorSpec or None | None | the actuators (placement, capacity, lag, delay); replaces ``force_limit`` (see Action Space) |
+    | ``sensors``  | SensorSpec or None | None | observe through the MuJoCo sensors with noise, delay, sampling (see Observation Space) |
 
     ``reset(seed=..., options=...)`` accepts the keys of :data:`RESET_OPTIONS` (``record``, ``scale``,
     ``duration``, ``tail``, ``perturbation``, ``perturbation_which``, ``disturbance``, ``xi0``, ``d0``,
@@ -206,8 +230,8 @@ class ShearFrameEnv(gymnasium.Env):
     tail), so resets are cheap.
 
     ``info`` (every step): ``t`` (t_{k+1}, s), ``d``, ``d_dot``, ``drift`` (n,) at t_{k+1} (true values);
-    ``sample_t`` (t_k, s), ``acc_abs`` (n,) m/s², ``ground_acc`` m/s², ``U`` (n,) N (applied),
-    ``omega0`` (n,) N at t_k; the three reward terms. ``reset`` returns ``t``, ``d``, ``d_dot``, ``drift``,
+    ``sample_t`` (t_k, s), ``acc_abs`` (n,) m/s², ``ground_acc`` m/s², ``U`` (n,) N (applied net storey
+    forces), ``device_force`` (m,) N (each device's force; = ``U`` without ``devices``), ``omega0`` (n,) N at t_k; the three reward terms. ``reset`` returns ``t``, ``d``, ``d_dot``, ``drift``,
     ``record``, ``n_steps``.
 
     ## Version History
@@ -253,6 +277,8 @@ class ShearFrameEnv(gymnasium.Env):
         height: int = 480,
         render_magnification: float = 1.0,
         compiled: bool = True,
+        devices: ActuatorSpec | None = None,
+        sensors: SensorSpec | None = None,
     ):
         self.structure = paper_building() if structure is None else structure
         if not isinstance(self.structure, Structure):
@@ -265,8 +291,9 @@ class ShearFrameEnv(gymnasium.Env):
             control_period, timestep = spec.control_period, spec.timestep
             perturbation, perturbation_which = spec.perturbation, spec.which
             disturbance, xi0 = spec.disturbance, spec.xi0
-            force_limit = spec.force_limits(self.structure)
-            if force_limit is None:
+            devices, sensors = spec.devices, spec.sensors
+            force_limit = None if devices is not None else spec.force_limits(self.structure)
+            if force_limit is None and devices is None:
                 raise ValueError("the env needs a finite actuator capacity (actions are fractions of it): "
                                  "give the spec a force_ratio or a force_limit")  # fmt: skip
 
@@ -277,7 +304,10 @@ class ShearFrameEnv(gymnasium.Env):
             raise ValueError(
                 f"control_period {control_period} s must be a whole multiple of the physics timestep {timestep} s"
             )
-        if force_limit is None:
+        self.devices, self.sensors = _device_specs(devices, sensors, force_limit, self.timestep, n)
+        if self.devices is not None:  # actions are fractions of each device's capacity
+            F = np.full(self.devices.command_map(n).shape[0], self.devices.capacity)
+        elif force_limit is None:
             F = DEFAULT_SPEC.force_limits(self.structure)
         else:
             F = np.array(np.broadcast_to(np.asarray(force_limit, float), (n,)))
@@ -304,9 +334,14 @@ class ShearFrameEnv(gymnasium.Env):
             distribution, self.base_spec())  # fmt: skip
         self.episode_spec: EpisodeSpec | None = None
 
+        self.m = F.size  # devices (actions): n, or 1 for an active mass damper
+        #: T (m, n): the device commands f = T U of net storey forces U (None: ground devices, the identity)
+        self.command_map = None if self.devices is None else self.devices.command_map(n)
         self.obs_ground_acc = bool(obs_ground_acc)
         self.obs_acc_abs = bool(obs_acc_abs)
         self.obs_dim = 2 * n + int(self.obs_ground_acc) + n * int(self.obs_acc_abs)
+        # the sensor readings of the observation, in its order (ShearFrameSim.READINGS)
+        self._readings = ("d", "v") + ("ground_acc",) * self.obs_ground_acc + ("acc_abs",) * self.obs_acc_abs
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {', '.join(OBSERVATIONS)}, got {observation!r}")
         self.observation = observation
@@ -323,6 +358,9 @@ class ShearFrameEnv(gymnasium.Env):
         if isinstance(obs_delay, bool) or not isinstance(obs_delay, (int, np.integer)) or obs_delay < 0:
             raise ValueError(f"obs_delay must be an integer number of control periods >= 0, got {obs_delay!r}")
         self.obs_delay = int(obs_delay)
+        if self.sensors is not None and (np.any(std > 0) or self.obs_delay):
+            raise ValueError("sensors: give the noise and delay in the SensorSpec (the MuJoCo sensors), not also "
+                             "as obs_noise_std / obs_delay")  # fmt: skip
 
         if reward_preset is not None:  # the preset replaces the three weights
             if reward_preset not in REWARD_PRESETS:
@@ -338,7 +376,7 @@ class ShearFrameEnv(gymnasium.Env):
 
         self.obs_scale = self._obs_scale()
         self.obs_scale.setflags(write=False)
-        self.action_space = spaces.Box(-1.0, 1.0, (n,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (self.m,), dtype=np.float32)
         bound = self._obs_bound_si() / self.obs_scale
         self.observation_space = spaces.Box(-bound, bound, (self.obs_dim,), dtype=np.float64)
 
@@ -418,8 +456,9 @@ class ShearFrameEnv(gymnasium.Env):
             perturbation=d["perturbation"], which=d["perturbation_which"],
             disturbance=d["disturbance"] is not False and d["disturbance"] is not None,
             xi0=None if d["xi0"] is None else tuple(np.ravel(d["xi0"])), control_period=self.control_period,
-            timestep=self.timestep, force_ratio=None, force_limit=tuple(float(f) for f in F),
-            duration=d["duration"], tail=d["tail"],
+            timestep=self.timestep, force_ratio=None,
+            force_limit=tuple(float(f) for f in F) if self.devices is None else None,
+            duration=d["duration"], tail=d["tail"], devices=self.devices, sensors=self.sensors,
         )  # fmt: skip
 
     def _spec_settings(self, options: dict) -> dict:
@@ -436,7 +475,10 @@ class ShearFrameEnv(gymnasium.Env):
         if abs(spec.control_period - self.control_period) > 1e-12 or abs(spec.timestep - self.timestep) > 1e-15:
             raise ValueError(f"episode spec: control period {spec.control_period} s and timestep {spec.timestep} s "
                              f"must equal the env's ({self.control_period} s, {self.timestep} s)")  # fmt: skip
-        if F is None or not np.allclose(F, self.force_limit, rtol=1e-12):
+        if spec.devices != self.devices or spec.sensors != self.sensors:
+            raise ValueError(f"episode spec: its devices ({spec.devices}) and sensors ({spec.sensors}) must be the "
+                             f"env's ({self.devices}, {self.sensors})")  # fmt: skip
+        if F is None or F.shape != self.force_limit.shape or not np.allclose(F, self.force_limit, rtol=1e-12):
             raise ValueError(f"episode spec: its force limits {F} N must equal the env's {self.force_limit} N")
         return {"record": spec.record, "scale": spec.scale, "duration": spec.duration, "tail": spec.tail,
                 "perturbation": spec.perturbation, "perturbation_which": spec.which,
@@ -489,8 +531,10 @@ class ShearFrameEnv(gymnasium.Env):
         sim = self._sims.get(key)
         if sim is None:
             plant = self.structure if factor == 0 else self.structure.perturbed(factor, which)
-            sim = ShearFrameSim(plant, timestep=self.timestep, force_limit=self.force_limit,
-                                divergence_limit=self.divergence_limit, compiled=self.compiled)  # fmt: skip
+            sim = ShearFrameSim(plant, timestep=self.timestep,
+                                force_limit=self.force_limit if self.devices is None else None,
+                                divergence_limit=self.divergence_limit, compiled=self.compiled,
+                                devices=self.devices, sensors=self.sensors)  # fmt: skip
             self._sims[key] = sim
         return sim
 
@@ -537,6 +581,10 @@ class ShearFrameEnv(gymnasium.Env):
         return np.concatenate(parts)
 
     def _observe(self, d, d_dot) -> np.ndarray:
+        if self.sensors is not None:  # what the instruments give: delayed, sampled MuJoCo sensors + seeded noise
+            y = self.sim.measure(self._readings)
+            z = np.concatenate([y[k] for k in self._readings])
+            return z if self.observation == "si" else z / self.obs_scale
         z = self._measure(d, d_dot)
         if np.any(self.obs_noise_std > 0):
             z = z + self.np_random.normal(0.0, 1.0, self.obs_dim) * self.obs_noise_std
@@ -562,9 +610,10 @@ class ShearFrameEnv(gymnasium.Env):
         self.sim = sim
         self._acc_adr = sim.layout.acc_adr
         self._gacc_adr = sim.layout.gacc_adr
-        self.n_steps = sim.begin(
-            a, control_period=self.control_period, exosystem=s["exosystem"], d0=s["d0"], d_dot0=s["d_dot0"]
-        )
+        # the sensors' noise from the reset seed: the same seed, the same episode
+        noise = None if self.sensors is None else np.random.default_rng(self.np_random.integers(2**63))
+        self.n_steps = sim.begin(a, control_period=self.control_period, exosystem=s["exosystem"], d0=s["d0"],
+                                 d_dot0=s["d_dot0"], noise_rng=noise)  # fmt: skip
         self.record_name = name
         self._active = self.n_steps > 0
         self._buffer = collections.deque(maxlen=self.obs_delay + 1)
@@ -584,20 +633,20 @@ class ShearFrameEnv(gymnasium.Env):
         if not self._active:
             raise RuntimeError("the episode is over (truncated or diverged): call reset()")
         a = np.asarray(action)
-        if a.shape != (self.n,):
-            raise ValueError(f"action must have shape ({self.n},): {self.n} entries, one per storey; got shape {a.shape}")
+        if a.shape != (self.m,):
+            raise ValueError(f"action must have shape ({self.m},): {self.m} entries, one per device; got shape {a.shape}")
         if a.dtype.kind not in "biuf":
-            raise ValueError(f"action must be {self.n} numbers in [-1, 1], got {a.dtype} entries: {action!r}")
+            raise ValueError(f"action must be {self.m} numbers in [-1, 1], got {a.dtype} entries: {action!r}")
         a = a.astype(float)
         sim = self.sim
         smp = sim.env_step(a, self._step_F, self._step_dref, self._step_weights, self.acc_ref)
         reward = smp.r_drift + smp.r_acc + smp.r_ctrl
         obs = self._observe(smp.d, smp.d_dot)
         return self._conclude(obs, reward, smp.divergence, smp.d, smp.d_dot, smp.drift, smp.acc_abs, smp.ground_acc,
-                              smp.U, smp.omega0, smp.r_drift, smp.r_acc, smp.r_ctrl)  # fmt: skip
+                              smp.U, smp.omega0, smp.r_drift, smp.r_acc, smp.r_ctrl, smp.device_force)  # fmt: skip
 
     def _conclude(self, obs, reward, divergence, d, d_dot, drift, acc_abs, ground_acc, U, omega0, r_drift, r_acc,
-                  r_ctrl):  # fmt: skip
+                  r_ctrl, device_force=None):  # fmt: skip
         """(obs, reward, terminated, truncated, info) of a step, from what it measured (arrays owned by info)."""
         sim = self.sim
         terminated = divergence is not None
@@ -613,6 +662,7 @@ class ShearFrameEnv(gymnasium.Env):
             "acc_abs": acc_abs,
             "ground_acc": ground_acc,
             "U": U,
+            "device_force": U if device_force is None else device_force,
             "omega0": omega0,
             "reward_drift": r_drift,
             "reward_acc": r_acc,
@@ -669,6 +719,24 @@ class ShearFrameEnv(gymnasium.Env):
             self._render_data = None
 
 
+def _device_specs(devices, sensors, force_limit, timestep: float, n: int):
+    """(devices, sensors) validated for the env (clear errors naming the argument), before any simulation."""
+    if devices is not None:
+        if not isinstance(devices, ActuatorSpec):
+            raise ValueError(f"devices must be an ActuatorSpec (dobc_mj.model.devices), got {type(devices).__name__}")
+        if force_limit is not None:
+            raise ValueError("give the capacity either as force_limit or in devices (ActuatorSpec.capacity), not both")
+        if devices.capacity is None:
+            raise ValueError("devices: the env needs a finite capacity (actions are fractions of it): "
+                             "set ActuatorSpec.capacity")  # fmt: skip
+        devices.check(timestep)
+    if sensors is not None:
+        if not isinstance(sensors, SensorSpec):
+            raise ValueError(f"sensors must be a SensorSpec (dobc_mj.model.devices), got {type(sensors).__name__}")
+        sensors.check(timestep)
+    return devices, sensors
+
+
 def _number(name: str, value) -> float:
     """``value`` as a float, else a ValueError naming the option."""
     if isinstance(value, (bool, np.bool_)) or value is None:
@@ -700,7 +768,11 @@ def run_episode(
 
     The controller is reset with the env's control period; at every step it receives the current time t_k
     and the *observed* (noisy, delayed if so configured) d = obs[:n], ḋ = obs[n:2n], and its force U_k (N)
-    is sent as the action U_k / F_i (the env clips it to the force limit).
+    is sent as the action U_k / F_i (the env clips it to the force limit). With the env's ``devices``, a
+    controller that commands net storey forces has them mapped to the device commands f = T U
+    (:meth:`~dobc_mj.model.devices.ActuatorSpec.command_map`), sent as f / capacity, and is told the net
+    storey forces delivered; one whose ``commands`` is ``"devices"`` sends f itself and is told the device
+    forces (``info["device_force"]``), as :class:`~dobc_mj.physics.simulation.ShearFrameSim` does.
 
     Parameters
     ----------
@@ -727,7 +799,8 @@ def run_episode(
         raise ValueError(f"run_episode needs a ShearFrameEnv, got {type(base).__name__}")
     if isinstance(controller, str):
         controller = make_controller(controller, base.structure)
-    n, F = base.n, base.force_limit
+    n, F, T = base.n, base.force_limit, base.command_map
+    devcmd = getattr(controller, "commands", "storeys") == "devices"
     controller.reset(base.control_period)
     obs, info = env.reset(seed=seed, options=options)
     t, d, d_dot, drift, observations = [info["t"]], [info["d"]], [info["d_dot"]], [info["drift"]], [obs]
@@ -742,9 +815,10 @@ def run_episode(
             break
         for key, val in controller.diagnostics().items():
             diagnostics[key].append(np.asarray(val))
-        action = U_req / F
+        action = (U_req if devcmd or T is None else T @ U_req) / F
         obs, reward, terminated, truncated, info = env.step(action)
-        controller.applied(np.array(info["U"], float))  # as the simulation does: observers see the applied force
+        # as the simulation does: observers see the applied force (in the coordinates they command)
+        controller.applied(np.array(info["device_force" if devcmd else "U"], float))
         steps["action"].append(action)
         steps["U_requested"].append(U_req)
         steps["reward"].append(reward)
@@ -760,7 +834,8 @@ def run_episode(
     N = len(t) - 1
     out = {"t": np.array(t), "d": np.array(d), "d_dot": np.array(d_dot), "drift": np.array(drift),
            "obs": np.array(observations)}  # fmt: skip
-    shapes = {"action": (n,), "U_requested": (n,), "U": (n,), "acc_abs": (n,), "omega0": (n,)}
+    m = base.m
+    shapes = {"action": (m,), "U_requested": (m if devcmd else n,), "U": (n,), "acc_abs": (n,), "omega0": (n,)}
     for key in ("action", "U_requested", "U", "acc_abs", "omega0", "ground_acc", "reward", "reward_drift",
                 "reward_acc", "reward_ctrl"):  # fmt: skip
         out[key] = np.array(steps[key], float).reshape((N,) + shapes.get(key, ()))

@@ -11,8 +11,9 @@ Autoreset follows Gymnasium 1.x's default, ``AutoresetMode.NEXT_STEP``: the step
 ended resets it (its action is ignored, its reward is 0, both flags are False) and returns its first
 observation.
 
-Supported: every constructor argument of the single env except sensor noise, observation delay, absolute
-accelerations in the observation and rendering (they raise). ``info`` holds, per step, (N, …) arrays ``t``,
+Supported: every constructor argument of the single env (``devices`` included: the actions command the
+devices, as in the single env) except sensor noise, observation delay, ``sensors``, absolute accelerations
+in the observation and rendering (they raise). ``info`` holds, per step, (N, …) arrays ``t``,
 ``d``, ``d_dot``, ``drift``, ``acc_abs``, ``U``, ``ground_acc`` and the three reward terms, and
 ``divergence`` (N,) bool.
 """
@@ -30,7 +31,7 @@ from dobc_mj.physics.simulation import ShearFrameSim
 
 __all__ = ["ShearFrameVectorEnv"]
 
-_UNSUPPORTED = {"obs_noise_std": 0.0, "obs_delay": 0, "obs_acc_abs": False, "render_mode": None}
+_UNSUPPORTED = {"obs_noise_std": 0.0, "obs_delay": 0, "obs_acc_abs": False, "render_mode": None, "sensors": None}
 _MAX_FORCE = 1e10  # N: as the single env's divergence check
 
 
@@ -106,8 +107,9 @@ class ShearFrameVectorEnv(VectorEnv):
         if sim is None:
             factor, which = key
             plant = self.structure if factor == 0 else self.structure.perturbed(factor, which)
-            sim = ShearFrameSim(plant, timestep=self.timestep, force_limit=self.force_limit,
-                                divergence_limit=self.template.divergence_limit)  # fmt: skip
+            dev = self.template.devices
+            sim = ShearFrameSim(plant, timestep=self.timestep, force_limit=self.force_limit if dev is None else None,
+                                divergence_limit=self.template.divergence_limit, devices=dev)  # fmt: skip
             self._sims[key] = sim
         return sim
 
@@ -188,7 +190,8 @@ class ShearFrameVectorEnv(VectorEnv):
         if not self._started:
             raise RuntimeError("call reset() before step()")
         N, n = self.num_envs, self.n
-        a = np.asarray(actions, dtype=float).reshape(N, n)
+        m = self.template.m  # devices per building (the action's width)
+        a = np.asarray(actions, dtype=float).reshape(N, m)
         redo = np.flatnonzero(self._ended)
         live = np.flatnonzero(~self._ended)
         if not np.all(np.isfinite(a[live])):
@@ -196,7 +199,7 @@ class ShearFrameVectorEnv(VectorEnv):
         U = np.clip(a, -1.0, 1.0) * self.force_limit
         rows = np.arange(N)
         acc = np.zeros((N, n))
-        Uap = np.zeros((N, n))
+        Uap = np.zeros((N, m))
         ground = np.zeros(N)
         base = self._k * self.sub
         ground = self._a[rows, base]
@@ -237,7 +240,9 @@ class ShearFrameVectorEnv(VectorEnv):
         self._ended = terminated | truncated
         obs = self._observe()
         t = self._k * self.control_period
-        info = {"t": t, "d": d, "d_dot": v, "drift": drift, "acc_abs": acc, "U": Uap, "ground_acc": ground,
+        S = None if self.template.devices is None else self.template.devices.force_map(n)
+        info = {"t": t, "d": d, "d_dot": v, "drift": drift, "acc_abs": acc, "U": Uap if S is None else Uap @ S.T,
+                "device_force": Uap, "ground_acc": ground,
                 "reward_drift": r_drift, "reward_acc": r_acc, "reward_ctrl": r_ctrl,
                 "divergence": terminated}  # fmt: skip
         return obs, reward, terminated, truncated, info

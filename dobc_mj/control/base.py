@@ -63,6 +63,15 @@ class Controller(abc.ABC):
     #: :meth:`measure`. Empty (the default): full-state feedback — the call's ``d``, ``ḋ`` are the true,
     #: noiseless storey state, and nothing else is read.
     wants: tuple[str, ...] = ()
+    #: What :meth:`__call__` returns. ``"storeys"`` (the default): net storey forces U (n,) N, which the
+    #: simulation realises with whatever devices the building has (:meth:`ActuatorSpec.command_map
+    #: <dobc_mj.model.devices.ActuatorSpec.command_map>`), and :meth:`applied` receives the net storey forces
+    #: delivered. ``"devices"``: the commands f (m,) N of the building's m devices themselves (m = n for ground
+    #: or inter-storey devices, 1 for an active mass damper: the force on the AMD's mass, the roof taking −f),
+    #: written to the actuators as they are, and :meth:`applied` receives the device forces delivered. An
+    #: AMD-aware controller declares ``"devices"`` and reads the AMD's stroke and velocity relative to the roof
+    #: through :attr:`wants` (``"amd_disp"``, ``"amd_vel"``).
+    commands: str = "storeys"
 
     def reset(self, dt: float) -> None:
         """Forget all internal state before an episode sampled every ``dt`` seconds."""
@@ -84,7 +93,8 @@ class Controller(abc.ABC):
         """
 
     def applied(self, U_applied: np.ndarray) -> None:
-        """The storey forces (n,) N the actuators delivered over the period that followed the last call.
+        """The storey forces (n,) N the actuators delivered over the period that followed the last call
+        (the device forces (m,) N for a controller whose :attr:`commands` is ``"devices"``).
 
         Called by the simulation after clipping, once per control period, before the next call. The default
         ignores it (a memoryless law does not care); controllers with an observer use it as the observer's

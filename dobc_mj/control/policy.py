@@ -118,6 +118,9 @@ class PolicyController(Controller):
         self._inv_std = 1.0 / np.sqrt(self.obs_var + self.obs_eps)
         self.spec = dict(spec or {})
         self.training = dict(training or {})
+        devices = self.spec.get("devices")  # trained on devices other than ground-reacting: it commands them
+        if isinstance(devices, dict) and devices.get("placement", "ground") != "ground":
+            self.commands = "devices"
         self.name = name
         self._last = {}
 

@@ -286,7 +286,8 @@ class EpisodeTask:
                            which=self.perturbation.which, disturbance=self.disturbance, xi0=self.xi0,
                            control_period=self.timestep if self.control_period is None else self.control_period,
                            timestep=self.timestep, force_ratio=self.force_ratio, force_limit=self.force_limit,
-                           duration=self.duration, tail=self.tail)  # fmt: skip
+                           duration=self.duration, tail=self.tail, devices=self.devices,
+                           sensors=self.sensors)  # fmt: skip
 
     def reference(self) -> "EpisodeTask":
         """The uncontrolled run of the same episode."""

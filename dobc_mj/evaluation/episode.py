@@ -26,6 +26,11 @@ field                   default                     why
                                                     replaces ``force_ratio``
 ``duration``            None                        the whole record
 ``tail``                0 s                         no free vibration after the record
+``devices``             None                        the paper's ground-reacting actuators with the
+                                                    capacity above; an ActuatorSpec (placement, capacity,
+                                                    lag, delay) replaces them and their capacity
+``sensors``             None                        noiseless full-state observation; a SensorSpec (noise,
+                                                    delay, sampling of the MuJoCo sensors)
 ======================  ==========================  ====================================================
 
 The paper job (``dobc-mj paper``) keeps its own settings (control at every physics step, no force limit):
@@ -99,6 +104,12 @@ class EpisodeSpec:
         Keep only the first ``duration`` s of the record.
     tail : float, s
         Free vibration (zero ground acceleration) appended after the record.
+    devices : ActuatorSpec or None
+        The actuators (:class:`dobc_mj.model.devices.ActuatorSpec`). When given, their capacity is the
+        capacity (``force_ratio`` does not apply; ``force_limit`` together with devices is an error).
+    sensors : SensorSpec or None
+        The instruments (:class:`dobc_mj.model.devices.SensorSpec`): what the env observes, what output-feedback
+        controllers read.
     """
 
     record: str = "elcentro"
@@ -113,6 +124,8 @@ class EpisodeSpec:
     force_limit: float | tuple | None = None
     duration: float | None = None
     tail: float = 0.0
+    devices: object = None
+    sensors: object = None
 
     def __post_init__(self):
         if not isinstance(self.record, str) or not self.record.strip():
@@ -144,6 +157,23 @@ class EpisodeSpec:
         if self.duration is not None:
             set_("duration", _finite("duration", self.duration, low=0.0))
         set_("tail", _finite("tail", self.tail, low=0.0, strict=False))
+        from dobc_mj.model.devices import ActuatorSpec, SensorSpec
+
+        if isinstance(self.devices, dict):  # as_dict() / JSON round trip
+            set_("devices", ActuatorSpec(**self.devices))
+        if isinstance(self.sensors, dict):
+            set_("sensors", SensorSpec(**self.sensors))
+        if self.devices is not None:
+            if not isinstance(self.devices, ActuatorSpec):
+                raise ValueError(f"episode spec: devices must be an ActuatorSpec, got {type(self.devices).__name__}")
+            if self.force_limit is not None:
+                raise ValueError("episode spec: give the capacity either as force_limit or in devices "
+                                 "(ActuatorSpec.capacity), not both")  # fmt: skip
+            self.devices.check(h)
+        if self.sensors is not None:
+            if not isinstance(self.sensors, SensorSpec):
+                raise ValueError(f"episode spec: sensors must be a SensorSpec, got {type(self.sensors).__name__}")
+            self.sensors.check(h)
 
     # ------------------------------------------------------------------ what the episode is made of
     def replace(self, **changes) -> "EpisodeSpec":
@@ -151,8 +181,12 @@ class EpisodeSpec:
         return dataclasses.replace(self, **changes)
 
     def force_limits(self, structure) -> np.ndarray | None:
-        """Actuator capacity F (n,) N of each storey of the *nominal* ``structure``; None: unlimited."""
+        """Actuator capacity F (n,) N of each storey of the *nominal* ``structure``; None: unlimited. With
+        ``devices``: the capacity (m,) of each device (m = n, or 1 for an active mass damper)."""
         n = structure.n
+        if self.devices is not None:
+            m = self.devices.command_map(n).shape[0]
+            return None if self.devices.capacity is None else np.full(m, self.devices.capacity)
         if self.force_limit is not None:
             F = np.ravel(np.asarray(self.force_limit, float))
             if F.size not in (1, n):

@@ -180,15 +180,17 @@ def pairwise_sum(x, lo, n):
 def advance(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, U, set_u, lo, hi, a, slope, w0,
             base, sub, smp):  # fmt: skip
     # One control period: hold U, step `sub` times with the ground drive and ω0 of each physics step, and
-    # keep what the sensors saw after the first step (t_k with U applied): smp = [acc, drift, U, ω0, ẍg].
+    # keep what the sensors saw after the first step (t_k with U applied): smp = [acc, drift, f, ω0, ẍg].
+    # U (m,) are the commands of the m devices (m <= n); f their forces, in the first m of its n slots.
     n = lay[0]
-    uid = lay[6 + 2 * n : 6 + 3 * n]
-    vadr = lay[6 + n : 6 + 2 * n]
-    acc = lay[6 + 3 * n : 6 + 4 * n]
-    drift = lay[6 + 4 * n : 6 + 5 * n]
+    m = lay[6]
+    vadr = lay[7 + n : 7 + 2 * n]
+    acc = lay[7 + 2 * n : 7 + 3 * n]
+    drift = lay[7 + 3 * n : 7 + 4 * n]
+    uid = lay[7 + 4 * n : 7 + 4 * n + m]
     drive, act_adr, gacc = lay[3], lay[4], lay[5]
     if set_u:
-        for i in range(n):  # np.clip's semantics (a NaN passes through, as in ShearFrameSim.clip_force)
+        for i in range(m):  # np.clip's semantics (a NaN passes through, as in ShearFrameSim.clip_force)
             u = U[i]
             if u < lo[i]:
                 u = lo[i]
@@ -208,7 +210,7 @@ def advance(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, U, set_u
             for i in range(n):
                 smp[i] = sens[acc[i]]
                 smp[n + i] = sens[drift[i]]
-                smp[2 * n + i] = afrc[uid[i]]
+                smp[2 * n + i] = afrc[uid[i]] if i < m else 0.0
                 smp[3 * n + i] = w0[p, i] if has_w0 else 0.0
             smp[4 * n] = sens[gacc]
 
@@ -227,8 +229,9 @@ def needs_check(d, warn, limit):
 @_njit
 def reward_terms(drift, dref, acc, acc_ref, U, F, w_drift, w_acc, w_ctrl):
     # The env's reward terms −w·mean((x / x_ref)²) for drift, absolute acceleration and force, with numpy's
-    # pairwise summation (bitwise np.mean). Returns (r_drift, r_acc, r_ctrl).
+    # pairwise summation (bitwise np.mean). Returns (r_drift, r_acc, r_ctrl). U, F: (m,) of the devices.
     n = drift.shape[0]
+    m = U.shape[0]
     sq = np.empty(n)
     for i in range(n):
         t = drift[i] / dref[i]
@@ -238,26 +241,27 @@ def reward_terms(drift, dref, acc, acc_ref, U, F, w_drift, w_acc, w_ctrl):
         t = acc[i] / acc_ref
         sq[i] = t * t
     r_acc = -w_acc * (pairwise_sum(sq, 0, n) / n)
-    for i in range(n):
+    for i in range(m):
         t = U[i] / F[i]
         sq[i] = t * t
-    r_ctrl = -w_ctrl * (pairwise_sum(sq, 0, n) / n)
+    r_ctrl = -w_ctrl * (pairwise_sum(sq, 0, m) / m)
     return r_drift, r_acc, r_ctrl
 
 
 @_njit
 def env_step(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, lo, hi, a, slope, w0, base, sub,
              action, F, dref, par, out):  # fmt: skip
-    # The env's step: U = clip(action, -1, 1) F, one control period, the state after it and the reward terms.
-    # out (6n + 4) = [d, ḋ, drift, acc, U, ω0 (n each), ẍg, r_drift, r_acc, r_ctrl];
-    # par = [w_drift, w_acc, w_ctrl, acc_ref, unused, divergence limit].
+    # The env's step: device commands U = clip(action, -1, 1) F (m,), one control period, the state after it
+    # and the reward terms. out (6n + 4) = [d, ḋ, drift, acc, f (device forces in the first m of n slots), ω0
+    # (n each), ẍg, r_drift, r_acc, r_ctrl]; par = [w_drift, w_acc, w_ctrl, acc_ref, unused, divergence limit].
     # Returns 1 for a non-finite action (nothing done), 2 when the divergence rule must look, else 0.
     n = lay[0]
-    for i in range(n):
+    m = lay[6]
+    for i in range(m):
         if not np.isfinite(action[i]):
             return 1
-    U = np.empty(n)
-    for i in range(n):
+    U = np.empty(m)
+    for i in range(m):
         u = action[i]
         if u < -1.0:
             u = -1.0
@@ -267,8 +271,8 @@ def env_step(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
     smp = np.empty(4 * n + 1)
     advance(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, U, True, lo, hi, a, slope, w0, base,
             sub, smp)  # fmt: skip
-    qadr = lay[6 : 6 + n]
-    vadr = lay[6 + n : 6 + 2 * n]
+    qadr = lay[7 : 7 + n]
+    vadr = lay[7 + n : 7 + 2 * n]
     prev = 0.0
     for i in range(n):
         d = qpos[qadr[i]]
@@ -277,7 +281,7 @@ def env_step(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
         out[2 * n + i] = d - prev
         prev = d
     status = 2 if needs_check(out[:n], warn, par[5]) else 0
-    r_drift, r_acc, r_ctrl = reward_terms(out[2 * n : 3 * n], dref, smp[:n], par[3], smp[2 * n : 3 * n], F, par[0],
+    r_drift, r_acc, r_ctrl = reward_terms(out[2 * n : 3 * n], dref, smp[:n], par[3], smp[2 * n : 2 * n + m], F, par[0],
                                           par[1], par[2])  # fmt: skip
     for i in range(n):
         out[3 * n + i] = smp[i]
@@ -300,8 +304,8 @@ def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
     n = lay[0]
     nx = 2 * n
     q = V.shape[1]
-    qadr = lay[6 : 6 + n]
-    vadr = lay[6 + n : 6 + 2 * n]
+    qadr = lay[7 : 7 + n]
+    vadr = lay[7 + n : 7 + 2 * n]
     gq, gv = lay[1], lay[2]
     beta, gam, gam2, inv_bg, K1, K2 = g[0], g[1], g[2], g[3], g[4], g[5]
     x = np.empty(nx)
@@ -461,6 +465,7 @@ class SimKernel:
             self._step, self._mp, self._dp = 0, model, data
             self.fn = _plain_functions()
         self.n = layout.n
+        self.m = layout.m
         self.lay = layout.packed()
         # Live views of MjData's buffers (MjData never reallocates them).
         self.views = (data.qpos, data.qvel, data.ctrl, data.act, data.qfrc_applied, data.sensordata,
@@ -470,10 +475,10 @@ class SimKernel:
         self.smp = np.zeros(4 * self.n + 1)
 
     def advance(self, episode, k: int, U) -> np.ndarray:
-        """Control period ``k`` of ``episode`` with the storey forces ``U`` (n,) N held (None: leave the
-        actuators as they are); returns the sample [acc (n), drift (n), U applied (n), ω0 (n), ẍg] (a buffer
-        reused by the next call)."""
-        Uarr = np.zeros(self.n) if U is None else np.ascontiguousarray(U, dtype=float)
+        """Control period ``k`` of ``episode`` with the device commands ``U`` (m,) N held (None: leave the
+        actuators as they are); returns the sample [acc (n), drift (n), device forces (m, in n slots), ω0 (n),
+        ẍg] (a buffer reused by the next call)."""
+        Uarr = np.zeros(self.m) if U is None else np.ascontiguousarray(U, dtype=float)
         self.fn["advance"](self._step, self._mp, self._dp, self.lay, *self.views, Uarr, U is not None, self.lo,
                            self.hi, episode.a, episode.slope, episode.w0_rows, k * episode.sub, episode.sub,
                            self.smp)  # fmt: skip

@@ -101,10 +101,11 @@ class Layout:
     n : int
     qadr, vadr : (n,) int — qpos / qvel addresses of the storey joints ``x_i``
     g_qadr, g_vadr : int — of ``ground_joint``
-    u_ids : (n,) int — actuators ``u_i``
+    u_ids : (m,) int — the device actuators: ``u_i`` (m = n; ground or inter-storey) or ``u_amd`` (m = 1)
     drive_id, drive_act : int — actuator ``ground_drive`` and its activation address
     acc_adr, drift_adr : (n,) int — sensordata addresses of ``acc_i`` (x component) and ``drift_i``
     gacc_adr : int — of ``ground_acc``
+    amd_qadr, amd_vadr : int — qpos / qvel addresses of ``amd_joint`` (−1 without an active mass damper)
     """
 
     n: int
@@ -118,6 +119,13 @@ class Layout:
     acc_adr: np.ndarray
     drift_adr: np.ndarray
     gacc_adr: int
+    amd_qadr: int = -1
+    amd_vadr: int = -1
+
+    @property
+    def m(self) -> int:
+        """Number of devices (actuators the controllers command)."""
+        return int(self.u_ids.size)
 
     @classmethod
     def of(cls, model: mujoco.MjModel, n: int) -> "Layout":
@@ -128,29 +136,42 @@ class Layout:
         def sensor(name):
             return int(model.sensor_adr[model.sensor(name).id])
 
+        try:
+            amd = model.joint("amd_joint")
+        except KeyError:
+            amd = None
+        if amd is not None:
+            u_ids = np.array([model.actuator("u_amd").id])
+            amd_q, amd_v = int(model.jnt_qposadr[amd.id]), int(model.jnt_dofadr[amd.id])
+        else:
+            u_ids = np.array([model.actuator(f"u_{i + 1}").id for i in range(n)])
+            amd_q = amd_v = -1
+
         return cls(
             n=n,
             qadr=np.array([model.jnt_qposadr[j.id] for j in joints]),
             vadr=np.array([model.jnt_dofadr[j.id] for j in joints]),
             g_qadr=int(model.jnt_qposadr[g.id]),
             g_vadr=int(model.jnt_dofadr[g.id]),
-            u_ids=np.array([model.actuator(f"u_{i + 1}").id for i in range(n)]),
+            u_ids=u_ids,
             drive_id=int(drive.id),
             drive_act=int(model.actuator_actadr[drive.id]),
             acc_adr=np.array([sensor(f"acc_{i + 1}") for i in range(n)]),
             drift_adr=np.array([sensor(f"drift_{i + 1}") for i in range(n)]),
             gacc_adr=sensor("ground_acc"),
+            amd_qadr=amd_q,
+            amd_vadr=amd_v,
         )
 
     def packed(self) -> np.ndarray:
         """The layout as one int64 vector for the kernels:
-        [n, g_qadr, g_vadr, drive_id, drive_act, gacc_adr, qadr, vadr, u_ids, acc_adr, drift_adr]."""
-        head = [self.n, self.g_qadr, self.g_vadr, self.drive_id, self.drive_act, self.gacc_adr]
-        return np.concatenate([np.array(head), self.qadr, self.vadr, self.u_ids, self.acc_adr,
-                               self.drift_adr]).astype(np.int64)  # fmt: skip
+        [n, g_qadr, g_vadr, drive_id, drive_act, gacc_adr, m, qadr, vadr, acc_adr, drift_adr, u_ids]."""
+        head = [self.n, self.g_qadr, self.g_vadr, self.drive_id, self.drive_act, self.gacc_adr, self.m]
+        return np.concatenate([np.array(head), self.qadr, self.vadr, self.acc_adr, self.drift_adr,
+                               self.u_ids]).astype(np.int64)  # fmt: skip
 
     def force_bounds(self, model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
-        """(lo, hi) (n,) N of the storey actuators (±inf where not force-limited)."""
+        """(lo, hi) (m,) N of the device actuators (±inf where not force-limited)."""
         lim = model.actuator_forcelimited[self.u_ids].astype(bool)
         rng = model.actuator_forcerange[self.u_ids]
         return np.where(lim, rng[:, 0], -np.inf), np.where(lim, rng[:, 1], np.inf)
@@ -219,8 +240,9 @@ class EpisodeInput:
 class EnvSample:
     """One env step as the simulation measured it (arrays owned by the caller).
 
-    ``d``, ``d_dot``, ``drift`` (n,) at t_{k+1}; ``acc_abs``, ``U`` (applied), ``omega0`` (n,) and
-    ``ground_acc`` at t_k with U applied; reward terms; ``divergence`` or None.
+    ``d``, ``d_dot``, ``drift`` (n,) at t_{k+1}; ``acc_abs``, ``U`` (applied net storey forces), ``omega0``
+    (n,) and ``ground_acc`` at t_k with U applied; reward terms; ``divergence`` or None; ``device_force`` (m,)
+    N, the force of each device (``actuator_force`` of ``u_i`` / ``u_amd``).
     """
 
     d: np.ndarray
@@ -234,6 +256,7 @@ class EnvSample:
     r_acc: float
     r_ctrl: float
     divergence: Divergence | None
+    device_force: np.ndarray | None = None
 
 
 @dataclass
@@ -248,9 +271,16 @@ class SimResult:
     drift : (N, n) m — inter-storey drift d_i − d_{i−1} (tendon ``drift_i``)
     base_shear : (N,) N — force in the structural elements attached to the ground (springs + dampers);
         see also :attr:`inertial_base_shear`
-    U : (N, n) N — control force applied by the actuators over [t_k, t_k+1) (after force limits)
+    U : (N, n) N — net storey force applied by the actuators over [t_k, t_k+1) (after force limits):
+        U = S f (``ActuatorSpec.force_map``)
     U_request : (N, n) N or None — the force the controller commanded at t_k (before force limits; zero
-        uncontrolled)
+        uncontrolled), as net storey forces (a controller that commands its devices, f_req: S f_req)
+    device_force : (N, m) N — the force of each of the m devices over [t_k, t_k+1): ``actuator_force`` of
+        ``u_i`` (ground / inter-storey devices, m = n) or of ``u_amd`` (the AMD pushes its mass with f and the
+        roof with −f, m = 1). Equal to U for ground devices.
+    device_velocity : (N, m) m/s — velocity across each device: ḋ_i (ground), the drift rate ḋ_i − ḋ_{i−1}
+        (inter-storey), the AMD's velocity relative to the roof (AMD). The power of device l is f_l v_l.
+    device_stroke : (N, m) m — displacement across each device (d_i, the drift δ_i, or the AMD's stroke)
     measurements : dict of (N, ...) arrays — the sensor readings a controller asked for (``Controller.wants``)
     omega0 : (N, n) N — exogenous disturbance applied
     ground_acc, ground_vel, ground_disp : (N,) — the moving base (m/s², m/s, m)
@@ -273,6 +303,9 @@ class SimResult:
     ground_vel: np.ndarray
     ground_disp: np.ndarray
     U_request: np.ndarray | None = None
+    device_force: np.ndarray | None = None
+    device_velocity: np.ndarray | None = None
+    device_stroke: np.ndarray | None = None
     measurements: dict = field(default_factory=dict)
     diagnostics: dict = field(default_factory=dict)
     divergence: Divergence | None = None
@@ -357,9 +390,6 @@ class ShearFrameSim:
         self.structure = structure
         self.n = n = structure.n
         self.devices, self.sensors = devices, sensors
-        if devices is not None and devices.placement == "amd":
-            raise ValueError("devices: the 'amd' placement is generated by building_xml but ShearFrameSim does not "
-                             "drive it yet (its controllers command storey forces); use 'ground' or 'interstorey'")
         self.xml = building_xml(structure, timestep=timestep, integrator=integrator, force_limit=force_limit,
                                 devices=devices, sensors=sensors)  # fmt: skip
         # device commands f = T U and delivered storey forces U = S f (None: the identity, ground devices)
@@ -434,6 +464,7 @@ class ShearFrameSim:
         exosystem: Exosystem | None = None,
         d0=None,
         d_dot0=None,
+        noise_rng: np.random.Generator | None = None,
     ) -> int:
         """Start an episode; returns its number of control periods.
 
@@ -447,10 +478,15 @@ class ShearFrameSim:
             Exogenous disturbance ω0 applied to the storeys.
         d0, d_dot0 : (n,) array_like, optional
             Initial relative state (default rest).
+        noise_rng : numpy.random.Generator, optional
+            The generator of the sensors' noise in this episode (the env passes one drawn from its reset
+            seed). Default: ``numpy.random.default_rng(SensorSpec.seed)``.
         """
         self.episode = ep = EpisodeInput.build(ground_acc, self.h, control_period, exosystem, self.n)
         self.k = 0
-        self._rng = np.random.default_rng(None if self.sensors is None else self.sensors.seed)  # sensor noise
+        if noise_rng is None:
+            noise_rng = np.random.default_rng(None if self.sensors is None else self.sensors.seed)
+        self._rng = noise_rng  # sensor noise
         self.reset(ep.a[0], d0, d_dot0)
         return ep.nctrl
 
@@ -481,15 +517,28 @@ class ShearFrameSim:
 
     def clip_force(self, U: np.ndarray) -> np.ndarray:
         """U limited to the actuators' force range (what the actuators will apply, as net storey forces)."""
+        if self._T is None:
+            return self.clip_command(U)
+        return self._S @ self.clip_command(self._T @ U)
+
+    def clip_command(self, f: np.ndarray) -> np.ndarray:
+        """Device commands f (m,) N limited to the devices' force range (what they will apply)."""
         lo, hi = self.kernel.lo, self.kernel.hi
         if not (np.isfinite(lo).any() or np.isfinite(hi).any()):
-            return U
-        if self._T is None:
-            return np.clip(U, lo, hi)
-        return self._S @ np.clip(self._T @ U, lo, hi)
+            return f
+        return np.clip(f, lo, hi)
 
-    #: Reading name → (sensor names with ``{i}`` for the storey, or one name).
-    READINGS = {"acc_abs": "acc_{i}", "ground_acc": "ground_acc", "d": "d_{i}", "v": "v_{i}"}
+    @property
+    def m(self) -> int:
+        """Number of devices: n (ground or inter-storey) or 1 (an active mass damper)."""
+        return self.layout.m
+
+    #: Reading name → (sensor names with ``{i}`` for the storey, or one name). ``amd_disp`` / ``amd_vel``
+    #: (1,) m, m/s: the active mass damper's stroke and velocity relative to the roof (AMD models only).
+    READINGS = {"acc_abs": "acc_{i}", "ground_acc": "ground_acc", "d": "d_{i}", "v": "v_{i}",
+                "amd_disp": "amd_disp", "amd_vel": "amd_vel"}  # fmt: skip
+    _NOISE = {"acc_abs": "noise_acc", "ground_acc": "noise_acc", "d": "noise_disp", "v": "noise_vel",
+              "amd_disp": "noise_disp", "amd_vel": "noise_vel"}  # fmt: skip
 
     def measure(self, names) -> dict[str, np.ndarray]:
         """The sensor readings ``names`` (keys of :data:`READINGS`) at the current time t_k, as the
@@ -515,7 +564,9 @@ class ShearFrameSim:
             if pattern is None:
                 raise ValueError(f"unknown reading {name!r}; expected one of {', '.join(self.READINGS)}")
             sensors = [pattern.format(i=i + 1) for i in range(self.n)] if "{i}" in pattern else [pattern]
-            noise = {"acc_abs": "noise_acc", "ground_acc": "noise_acc", "d": "noise_disp", "v": "noise_vel"}[name]
+            if name.startswith("amd_") and self.layout.amd_qadr < 0:
+                raise ValueError(f"reading {name!r}: the model has no active mass damper (devices placement 'amd')")
+            noise = self._NOISE[name]
             std = 0.0 if self.sensors is None else float(getattr(self.sensors, noise))
             hit = cache[name] = (np.array([self._sensor_adr(s) for s in sensors]), std)
         return hit
@@ -529,12 +580,29 @@ class ShearFrameSim:
         return int(m.sensor_adr[s.id])
 
     def device_command(self, U):
-        """The actuators' commands f (n,) N that realise the net storey forces ``U`` (n,) N (``u_i``'s ctrl)."""
+        """The devices' commands f (m,) N that realise the net storey forces ``U`` (n,) N (``u_i``'s ctrl;
+        for an AMD, f = −U_n: see :mod:`dobc_mj.model.devices`)."""
         return U if U is None or self._T is None else self._T @ U
 
     def storey_forces(self, f: np.ndarray) -> np.ndarray:
-        """The net storey forces (n,) N delivered by actuator forces ``f`` (n,) N."""
+        """The net storey forces (n,) N delivered by device forces ``f`` (m,) N."""
         return f if self._S is None else self._S @ f
+
+    def _command_of(self, controller, U):
+        """(device commands f (m,), storey-force request (n,)) of a controller's output ``U``: its devices'
+        commands when it declares ``commands == "devices"``, else net storey forces mapped to the devices."""
+        if U is None:
+            return None, None
+        U = np.asarray(U, float)
+        if getattr(controller, "commands", "storeys") == "devices":
+            if U.shape != (self.m,):
+                raise ValueError(f"{getattr(controller, 'name', 'controller')} commands the devices: it must return "
+                                 f"{self.m} device force(s) of shape ({self.m},), got {U.shape}")  # fmt: skip
+            return U, self.storey_forces(U)
+        if U.shape != (self.n,):
+            raise ValueError(f"{getattr(controller, 'name', 'controller')} returned forces of shape {U.shape}, "
+                             f"expected ({self.n},)")  # fmt: skip
+        return self.device_command(U), U
 
     def _require_period(self) -> None:
         if self.episode is None or self.done:
@@ -552,14 +620,15 @@ class ShearFrameSim:
             raise ValueError(f"U must have shape ({self.n},), got {Ua.shape}")
         smp = self.kernel.advance(self.episode, self.k, self.device_command(Ua))
         self.k += 1
-        n = self.n
+        n, f = self.n, smp[2 * self.n : 2 * self.n + self.m].copy()
         return {"acc_abs": smp[:n].copy(), "drift": smp[n : 2 * n].copy(), "ground_acc": float(smp[4 * n]),
-                "U": self.storey_forces(smp[2 * n : 3 * n].copy()), "omega0": smp[3 * n : 4 * n].copy()}  # fmt: skip
+                "U": self.storey_forces(f), "device_force": f, "omega0": smp[3 * n : 4 * n].copy()}  # fmt: skip
 
     def env_step(self, action: np.ndarray, F: np.ndarray, dref: np.ndarray, weights, acc_ref: float) -> EnvSample:
-        """The env's step: U = clip(action, −1, 1) · F over one control period, the state after it and the
-        reward terms (:func:`~dobc_mj.physics.kernels.reward_terms` with ``weights`` = (w_drift, w_acc,
-        w_ctrl), drift scales ``dref`` (n,) m and ``acc_ref`` m/s²)."""
+        """The env's step: device commands f = clip(action, −1, 1) · F (m,) over one control period, the state
+        after it and the reward terms (:func:`~dobc_mj.physics.kernels.reward_terms` with ``weights`` =
+        (w_drift, w_acc, w_ctrl), drift scales ``dref`` (n,) m and ``acc_ref`` m/s²; the control term on the
+        device forces over F)."""
         self._require_period()
         n = self.n
         a = np.ascontiguousarray(action, dtype=float)
@@ -571,14 +640,20 @@ class ShearFrameSim:
         self.k += 1
         divergence = self.check() if status == 2 else None  # status 0: the rule would find nothing
         # Views of this step's own buffer: nothing is shared with the env or other steps.
-        return EnvSample(out[:n], out[n : 2 * n], out[2 * n : 3 * n], out[3 * n : 4 * n], out[4 * n : 5 * n],
+        f = out[4 * n : 4 * n + self.m]
+        U = f if self._S is None else self._S @ f
+        return EnvSample(out[:n], out[n : 2 * n], out[2 * n : 3 * n], out[3 * n : 4 * n], U,
                          out[5 * n : 6 * n], float(out[6 * n]), float(out[6 * n + 1]), float(out[6 * n + 2]),
-                         float(out[6 * n + 3]), divergence)  # fmt: skip
+                         float(out[6 * n + 3]), divergence, f)  # fmt: skip
 
-    def check(self, U=None) -> Divergence | None:
+    def check(self, U=None, *, command=None) -> Divergence | None:
         """A :class:`Divergence` if the current state (or the force ``U`` requested, once clipped to the
-        actuators' capacity: a request beyond a finite capacity is not a divergence) has run away."""
-        Uap = None if U is None else self.clip_force(np.asarray(U, float))
+        actuators' capacity: a request beyond a finite capacity is not a divergence) has run away.
+        ``command``: the request as device commands f (m,) instead of storey forces."""
+        if command is not None:
+            Uap = self.storey_forces(self.clip_command(np.asarray(command, float)))
+        else:
+            Uap = None if U is None else self.clip_force(np.asarray(U, float))
         return divergence_of(self.time, self.data.qpos[self.layout.qadr], self.data.warning.number,
                              self.divergence_limit, Uap)  # fmt: skip
 
@@ -619,13 +694,30 @@ class ShearFrameSim:
 
     def _alloc(self, N):
         n = self.n
-        return {k: np.zeros((N, n)) for k in ("d", "d_dot", "acc_abs", "drift", "U", "U_request", "omega0")} | {
+        out = {k: np.zeros((N, n)) for k in ("d", "d_dot", "acc_abs", "drift", "U", "U_request", "omega0")} | {
             k: np.zeros(N) for k in ("ground_disp", "ground_vel", "ground_acc")
         }
+        out["device_force"] = np.zeros((N, self.m))
+        if self.layout.amd_qadr >= 0:
+            out["amd"] = np.zeros((N, 2))  # the AMD's [stroke, velocity] relative to the roof
+        return out
+
+    def _device_motion(self, out) -> tuple[np.ndarray, np.ndarray]:
+        """(stroke, velocity) (N, m) across each device (see :class:`SimResult`)."""
+        amd = out.pop("amd", None)
+        if amd is not None:
+            return amd[:, :1].copy(), amd[:, 1:].copy()
+        if self._S is None:
+            return out["d"].copy(), out["d_dot"].copy()
+        St = self._S.T  # inter-storey: the drift (rate) d_i − d_{i−1}
+        return out["d"] @ St.T, out["d_dot"] @ St.T
 
     def _finish(self, out, N, diagnostics, divergence, name) -> SimResult:
         t = np.arange(N) * self.control_period
         out = {k: v[:N] for k, v in out.items()}
+        if self._S is None:  # ground devices: the device forces are the storey forces (compiled paths fill U only)
+            out["device_force"] = out["U"].copy()
+        out["device_stroke"], out["device_velocity"] = self._device_motion(out)
         base_shear = self.base_shear(out["d"], out["d_dot"])
         if self.structure.hysteresis is not None:  # nonlinear springs: from the storeys' equilibrium, Σ(U + ω0 − m ẍa)
             base_shear = (out["U"] + out["omega0"] - out["acc_abs"] * np.diag(self.structure.M)).sum(axis=1)
@@ -641,13 +733,16 @@ class ShearFrameSim:
         out["d_dot"][k] = d.qvel[lay.vadr]
         out["ground_disp"][k] = d.qpos[lay.g_qadr]
         out["ground_vel"][k] = d.qvel[lay.g_vadr]
+        if lay.amd_qadr >= 0:
+            out["amd"][k] = d.qpos[lay.amd_qadr], d.qvel[lay.amd_vadr]
 
     def _record_sample(self, k, out, smp) -> None:
-        """Row k of what the sensors saw at t_k (a kernel sample [acc, drift, U, ω0, ẍg])."""
+        """Row k of what the sensors saw at t_k (a kernel sample [acc, drift, f, ω0, ẍg])."""
         n = self.n
         out["acc_abs"][k] = smp[:n]
         out["drift"][k] = smp[n : 2 * n]
-        out["U"][k] = smp[2 * n : 3 * n]
+        f = out["device_force"][k] = smp[2 * n : 2 * n + self.m]
+        out["U"][k] = self.storey_forces(f)
         out["omega0"][k] = smp[3 * n : 4 * n]
         out["ground_acc"][k] = smp[4 * n]
 
@@ -659,7 +754,8 @@ class ShearFrameSim:
         out["acc_abs"][k] = d.sensordata[lay.acc_adr]
         out["drift"][k] = d.sensordata[lay.drift_adr]
         out["ground_acc"][k] = d.sensordata[lay.gacc_adr]
-        out["U"][k] = self.storey_forces(d.actuator_force[lay.u_ids])
+        out["device_force"][k] = d.actuator_force[lay.u_ids]
+        out["U"][k] = self.storey_forces(out["device_force"][k])
         if self.episode.w0 is not None:
             out["omega0"][k] = self.episode.w0[-1]
 
@@ -681,6 +777,8 @@ class ShearFrameSim:
         out["d_dot"][1:] = state[:, qvel_adr + lay.vadr]
         out["ground_disp"][1:] = state[:, qpos_adr + lay.g_qadr]
         out["ground_vel"][1:] = state[:, qvel_adr + lay.g_vadr]
+        if lay.amd_qadr >= 0:
+            out["amd"][1:] = state[:, [qpos_adr + lay.amd_qadr, qvel_adr + lay.amd_vadr]]
         out["acc_abs"][:N] = sensordata[:, lay.acc_adr]
         out["drift"][:N] = sensordata[:, lay.drift_adr]
         out["ground_acc"][:N] = sensordata[:, lay.gacc_adr]
@@ -724,6 +822,7 @@ class ShearFrameSim:
         N = nctrl + 1
         U = None
         wants = tuple(getattr(controller, "wants", ()) or ())
+        devcmd = getattr(controller, "commands", "storeys") == "devices"  # it commands the devices themselves
         # full-state controllers fed by the d_i, v_i sensors instead of the true state (SensorSpec)
         sensed = controller is not None and not wants and self.sensors is not None and self.sensors.state_from_sensors
         k0 = 0 if wants or sensed else self._run_compiled(controller, out, diagnostics, bar)
@@ -747,10 +846,10 @@ class ShearFrameSim:
                     meas[key][k] = val
             if controller is not None:
                 U = controller(k * self.control_period, *((y["d"], y["v"]) if sensed else (dk, vk)))
-            Ua = None if U is None else np.asarray(U, float)
+            f_cmd, Ua = self._command_of(controller, U)
             # the rule only when its guard fires (it returns None otherwise): the same result, cheaper
-            if kern.needs_check(dk, limit) or (Ua is not None and not np.abs(self.clip_force(Ua)).max() <= MAX_FORCE):
-                divergence = self.check(U)
+            if kern.needs_check(dk, limit) or (f_cmd is not None and not np.abs(self.clip_command(f_cmd)).max() <= MAX_FORCE):
+                divergence = self.check(command=f_cmd)
                 if divergence is not None:
                     N = k
                     break
@@ -761,15 +860,12 @@ class ShearFrameSim:
                     if arr is None:
                         arr = diagnostics[key] = np.zeros((nctrl + 1,) + np.shape(val))
                     arr[k] = val
-            if Ua is not None and Ua.shape != (self.n,):
-                raise ValueError(f"{name} returned forces of shape {Ua.shape}, expected ({self.n},)")
-            self._record_sample(k, out, kern.advance(self.episode, k, self.device_command(Ua)))
+            self._record_sample(k, out, kern.advance(self.episode, k, f_cmd))
             self.k += 1
-            if self._S is not None:
-                out["U"][k] = self._S @ out["U"][k]
             if controller is not None:
                 out["U_request"][k] = Ua
-                controller.applied(out["U"][k].copy())  # what the actuators delivered, for observers
+                # what the actuators delivered, for observers (in the coordinates the controller commands)
+                controller.applied((out["device_force"][k] if devcmd else out["U"][k]).copy())
             if bar is not None:
                 bar.update(1)
         else:
@@ -784,7 +880,7 @@ class ShearFrameSim:
                         if wants:
                             controller.measure(y)
                     U = controller(nctrl * self.control_period, d.qpos[lay.qadr], d.qvel[lay.vadr])
-                    out["U_request"][nctrl] = U
+                    out["U_request"][nctrl] = self._command_of(controller, U)[1]
                     for key, val in controller.diagnostics().items():
                         if key in diagnostics:
                             diagnostics[key][nctrl] = val
