@@ -468,6 +468,8 @@ def _devices_and_sensors(args, protocol):
         placement = placement or protocol.placement
     fields = dict(capacity=capacity, time_constant=args.time_constant, delay=args.actuator_delay or 0.0,
                   placement=placement or "ground")  # fmt: skip
+    if (placement or "ground") == "amd":  # the active mass damper's own parameters
+        fields |= dict(amd_mass_ratio=args.amd_mass_ratio, amd_frequency=args.amd_frequency, stroke=args.amd_stroke)
     try:
         dev = ActuatorSpec(**fields)
         sen = SensorSpec(noise_acc=args.sensor_noise_acc, noise_disp=args.sensor_noise_disp, delay=args.sensor_delay,
@@ -609,8 +611,17 @@ def add_compare_parser(subparsers):
     g.add_argument("--capacity", type=float, default=None, metavar="N", help="force capacity of each device, N")
     g.add_argument("--capacity-ratio", type=float, default=None, metavar="R",
                    help="force capacity of each device as a fraction of the building weight W (61.8 MN)")
-    g.add_argument("--placement", choices=("ground", "interstorey"), default=None,
-                   help="devices push each storey against the ground (default) or sit between floors")
+    g.add_argument("--placement", "--devices", dest="placement", choices=("ground", "interstorey", "amd"),
+                   default=None,
+                   help="devices push each storey against the ground (default), sit between floors, or are one "
+                        "active mass damper on the roof ('amd': drive it with --controllers lqr-amd; storey-force "
+                        "controllers are mapped to the roof's force)")  # fmt: skip
+    g.add_argument("--amd-mass-ratio", type=float, default=0.01, metavar="R",
+                   help="AMD mass over the building's mass (with --devices amd; default 0.01)")
+    g.add_argument("--amd-frequency", type=float, default=None, metavar="HZ",
+                   help="frequency of the AMD's spring to the roof (with --devices amd; default: no spring)")
+    g.add_argument("--amd-stroke", type=float, default=None, metavar="M",
+                   help="AMD travel limit relative to the roof, m (with --devices amd; default: none)")
     g.add_argument("--time-constant", type=float, default=None, metavar="S", help="first-order actuator lag, s")
     g.add_argument("--actuator-delay", type=float, default=None, metavar="S",
                    help="actuator input delay, s (a multiple of the timestep)")

@@ -30,7 +30,9 @@ def test_dobc_tsmc_mujoco_equals_exact_reference(paper, elcentro):
 
 @pytest.mark.parametrize("name", controller_names())
 def test_every_controller_is_stable_on_the_nominal_plant(paper, elcentro, name):
-    sim = ShearFrameSim(paper)
+    from dobc_mj.model.devices import ActuatorSpec
+
+    sim = ShearFrameSim(paper, devices=ActuatorSpec(placement="amd") if name == "lqr-amd" else None)
     motion = elcentro.truncated(6.0)
     unc = sim.run_record(motion, exosystem=paper_exosystem())
     res = sim.run_record(motion, controller=make_controller(name, paper), exosystem=paper_exosystem())
@@ -38,6 +40,8 @@ def test_every_controller_is_stable_on_the_nominal_plant(paper, elcentro, name):
     ratio = np.max(np.abs(res.d[:, 3])) / np.max(np.abs(unc.d[:, 3]))
     if name == "uncontrolled":
         assert ratio == pytest.approx(1.0, abs=1e-12)
+    elif name == "lqr-amd":  # one roof device of 1 % of the building's mass: 0.67 measured
+        assert ratio < 0.8, ratio
     else:
         assert ratio < 0.6, ratio
 

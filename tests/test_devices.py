@@ -131,8 +131,6 @@ def test_amd_element(paper):
     mujoco.mj_forward(m, d)
     assert d.qfrc_actuator[m.jnt_dofadr[m.joint("amd_joint").id]] == pytest.approx(1e5)
     assert d.actuator_force[m.actuator("u_amd").id] == pytest.approx(1e5)
-    with pytest.raises(ValueError, match="amd"):
-        ShearFrameSim(paper, devices=dev)
 
 
 @pytest.mark.parametrize("kwargs, field", [

@@ -45,6 +45,10 @@ __all__ = [
     "HinfStateFeedback",
     "DOBCLQRController",
     "LQGController",
+    "DEFAULT_AMD_LQR_R",
+    "default_amd_lqr_weights",
+    "design_lqr_amd",
+    "AMDLQRController",
 ]
 
 #: Standard gravity, m/s². The H∞ excitation channel is ω1 in g.
@@ -179,7 +183,11 @@ def design_lqr(structure: Structure, Q=None, R=None) -> LQRDesign:
     Q = _weight("Q", Q0 if Q is None else Q, 2 * n, definite=False)
     R = _weight("R", R0 if R is None else R, n, definite=True)
     A, B = structure.state_space()
-    sc = _scaling(structure)
+    return _solve_lqr(A, B, Q, R, _scaling(structure))
+
+
+def _solve_lqr(A, B, Q, R, sc: _Scaling) -> LQRDesign:
+    """The LQR of (A, B, Q, R) solved in the scaled units ``sc`` and checked a posteriori in SI."""
     c = sc.s_u  # cost scale: makes the scaled Q of the default weights O(1)
     At = sc.T @ A @ sc.T_inv
     Bt = sc.T @ B * sc.s_u
@@ -202,6 +210,118 @@ def design_lqr(structure: Structure, Q=None, R=None) -> LQRDesign:
         )
     _frozen(K, P, poles, Q, R)
     return LQRDesign(K, P, poles, Q, R, residual)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# LQR of an active mass damper
+# ----------------------------------------------------------------------------------------------------------
+
+#: Default control weight of the AMD's LQR, m/N (R = r): see :func:`default_amd_lqr_weights`.
+DEFAULT_AMD_LQR_R = 3e-8
+#: Default stroke weight of the AMD's LQR, as a multiple of m_a ω_1² (a spring tuned to the first mode).
+DEFAULT_AMD_STROKE_WEIGHT = 1.0
+
+
+def default_amd_lqr_weights(structure: Structure, devices, r: float = DEFAULT_AMD_LQR_R,
+                            stroke_weight: float = DEFAULT_AMD_STROKE_WEIGHT) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Default weights of the AMD's LQR on q = [d; x_a], x = [q; q̇].
+
+    Q = blkdiag(K, k_s, M, 0): the building's strain and kinetic energy (relative to the ground, as
+    :func:`default_lqr_weights`) plus the AMD's stroke x_a weighted by a spring k_s = ``stroke_weight`` · m_a ω_1²
+    (ω_1 the building's first mode); R = r (m/N), the same force price as the storey LQR.
+    """
+    if not (np.isfinite(r) and r > 0) or not (np.isfinite(stroke_weight) and stroke_weight > 0):
+        raise ValueError(f"AMD LQR weights r and stroke_weight must be positive, got {r!r} and {stroke_weight!r}")
+    w1 = float(structure.modal().omega[0])
+    k_s = stroke_weight * devices.amd_mass(structure) * w1 * w1
+    Kq = scipy.linalg.block_diag(structure.K, [[k_s]])
+    Mq = scipy.linalg.block_diag(structure.M, [[0.0]])
+    return scipy.linalg.block_diag(Kq, Mq), np.array([[float(r)]])
+
+
+def design_lqr_amd(structure: Structure, devices, Q=None, R=None) -> LQRDesign:
+    """Continuous-time LQR of the AMD force f on the augmented model (building + AMD).
+
+    The model is :meth:`ActuatorSpec.augmented <dobc_mj.model.devices.ActuatorSpec.augmented>` (n + 1 DOFs,
+    q = [d; x_a], x_a relative to the roof), its input the AMD force alone (column n + 1 of its B). Solved
+    with ``control.lqr`` in scaled units and checked as :func:`design_lqr`.
+
+    Parameters
+    ----------
+    structure : Structure
+        The nominal building.
+    devices : ActuatorSpec
+        ``placement="amd"``: its mass ratio, frequency and damping.
+    Q : (2n + 2, 2n + 2) array_like, optional
+    R : (1, 1) array_like, optional, m/N
+        Default :func:`default_amd_lqr_weights`.
+
+    Returns
+    -------
+    LQRDesign
+        K (1, 2n + 2): f = −K [d; x_a; ḋ; ẋ_a].
+    """
+    aug = devices.augmented(structure)
+    n1 = aug.n
+    Q0, R0 = default_amd_lqr_weights(structure, devices)
+    Q = _weight("Q", Q0 if Q is None else Q, 2 * n1, definite=False)
+    R = _weight("R", R0 if R is None else R, 1, definite=True)
+    A, B = aug.state_space()
+    return _solve_lqr(A, B[:, n1 - 1 :], Q, R, _scaling(aug))
+
+
+class AMDLQRController(Controller):
+    """LQR of an active mass damper on the roof: f = −K [d; x_a; ḋ; ẋ_a] (see :func:`design_lqr_amd`).
+
+    It commands the device itself (:attr:`commands` = ``"devices"``: f (1,) N, the force on the AMD's mass,
+    the roof taking −f) and reads the AMD's stroke and velocity relative to the roof from the model's sensors
+    ``amd_disp`` / ``amd_vel`` (:attr:`wants`). The building's d, ḋ are the call's (full-state feedback).
+
+    Parameters
+    ----------
+    structure : Structure
+        Nominal building.
+    devices : ActuatorSpec, optional
+        The AMD (``placement="amd"``); default ``ActuatorSpec(placement="amd")`` (1 % of the building's mass,
+        no spring).
+    Q, R : optional
+        LQR weights (:func:`default_amd_lqr_weights`).
+    """
+
+    name = "lqr-amd"
+    commands = "devices"
+    wants = ("amd_disp", "amd_vel")
+
+    def __init__(self, structure: Structure, devices=None, Q=None, R=None):
+        from dobc_mj.model.devices import ActuatorSpec
+
+        self.devices = ActuatorSpec(placement="amd") if devices is None else devices
+        if self.devices.placement != "amd":
+            raise ValueError(f"lqr-amd drives an active mass damper: devices.placement must be 'amd', "
+                             f"got {self.devices.placement!r}")  # fmt: skip
+        self.n = n = structure.n
+        self.design = design_lqr_amd(structure, self.devices, Q, R)
+        K = np.asarray(self.design.K, float)
+        self._Kq, self._Kv = K[:, : n + 1].copy(), K[:, n + 1 :].copy()
+        self._amd = np.zeros(2)
+        self._f = np.zeros(1)
+
+    def reset(self, dt: float) -> None:
+        super().reset(dt)
+        self._amd = np.zeros(2)
+        self._f = np.zeros(1)
+
+    def measure(self, readings) -> None:
+        self._amd = np.array([readings["amd_disp"][0], readings["amd_vel"][0]], float)
+
+    def __call__(self, t, d, d_dot):
+        q = np.append(np.asarray(d, float), self._amd[0])
+        v = np.append(np.asarray(d_dot, float), self._amd[1])
+        self._f = -(self._Kq @ q + self._Kv @ v)
+        return self._f.copy()
+
+    def diagnostics(self):
+        return {"f": self._f.copy(), "amd": self._amd.copy()}
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -19,8 +19,10 @@ lqr,policy:PATH``). The name string is what travels to worker processes; the fil
 
 A factory is called as ``factory(structure, **options)`` with the *nominal* structure the controller is
 designed on (never the perturbed plant). Options the built-ins understand: ``observer`` (``"paper"`` or
-``"lmi"``) and ``gains`` (:class:`~dobc_mj.control.tsmc.TSMCGains`); a factory may ignore options it does
-not use by accepting ``**options``.
+``"lmi"``), ``gains`` (:class:`~dobc_mj.control.tsmc.TSMCGains`) and ``devices`` (an
+:class:`~dobc_mj.model.devices.ActuatorSpec`: ``lqr-amd`` is designed on the AMD it describes; ``compare``
+passes it when the building has an active mass damper); a factory may ignore options it does not use by
+accepting ``**options``.
 """
 
 from __future__ import annotations
@@ -227,6 +229,12 @@ def _lqg(structure, **_):
     return LQGController(structure)
 
 
+def _lqr_amd(structure, *, devices=None, **_):
+    from dobc_mj.control.baselines import AMDLQRController
+
+    return AMDLQRController(structure, devices if devices is not None and devices.placement == "amd" else None)
+
+
 def _hinf(structure, **_):
     from dobc_mj.control.baselines import HinfStateFeedback
 
@@ -252,7 +260,8 @@ def _dobc_lqr(structure, *, observer="paper", **_):
 
 
 for _name, _factory in (("uncontrolled", _uncontrolled), ("lqr", _lqr), ("hinf", _hinf), ("tsmc", _tsmc),
-                        ("dobc-tsmc", _dobc_tsmc), ("dobc-lqr", _dobc_lqr), ("lqg", _lqg)):  # fmt: skip
+                        ("dobc-tsmc", _dobc_tsmc), ("dobc-lqr", _dobc_lqr), ("lqg", _lqg),
+                        ("lqr-amd", _lqr_amd)):  # fmt: skip
     register_controller(_name, _factory)
     _BUILTIN.add(_name)
 

@@ -311,10 +311,14 @@ def episode_motion(record: str, scale: float = 1.0, duration: float | None = Non
 
 
 @functools.lru_cache(maxsize=None)
-def _controller(name: str):
-    """One controller per name and process (designs such as H∞ solve an LMI); reset before every run."""
+def _controller(name: str, devices=None):
+    """One controller per name (and AMD) and process (designs such as H∞ solve an LMI); reset before every
+    run. With an active mass damper its spec is passed as the option ``devices`` (``lqr-amd`` is designed on
+    it); other devices leave the designs alone."""
     from dobc_mj.control.registry import make_controller
 
+    if devices is not None and devices.placement == "amd":
+        return make_controller(name, _nominal(), devices=devices)
     return make_controller(name, _nominal())
 
 
@@ -336,7 +340,7 @@ def run_episode(task: EpisodeTask) -> dict:
         plant = task.perturbation.plant(nominal)
         motion = spec.motion()
         record_end = motion.duration - spec.tail
-        ctrl = None if task.controller is None else _controller(task.controller)
+        ctrl = None if task.controller is None else _controller(task.controller, task.devices)
         if task.devices is not None:  # the devices carry their own capacity (the spec's force ratio does not apply)
             limits, capacity, T = None, task.devices.capacity, task.devices.command_map(plant.n)
         else:
@@ -564,8 +568,6 @@ def run_suite(
         raise ValueError("give the capacity either as force_limit or in devices (ActuatorSpec.capacity), not both")
     if devices is not None:
         devices.check(float(timestep))
-        if devices.placement == "amd":
-            raise ValueError("devices: the 'amd' placement cannot drive storey-force controllers yet")
     if sensors is not None:
         sensors.check(float(timestep))
     perts = [parse_perturbation(p) for p in perturbations]

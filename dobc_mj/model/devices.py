@@ -16,9 +16,13 @@ Placements (:data:`PLACEMENTS`)
                    tendon ``drift_i``). The controllers still command net storey forces U; the simulation asks
                    device i for f_i = Σ_{j ≥ i} U_j, which realises U exactly when nothing saturates.
 ``"amd"``          an active mass damper: a mass m_a = ``amd_mass_ratio`` × the building's mass on its own slide
-                   joint on the roof, driven against the roof (``u_amd``). It delivers only a roof force: the
-                   simulation asks it for −U_n (the roof's command; the others cannot be realised and are
-                   reported as applied zero).
+                   joint ``amd_joint`` on the roof (x_a, its displacement relative to the roof), driven against
+                   the roof by ``u_amd``: f pushes the mass, −f the roof. An AMD-aware controller commands f
+                   itself (``Controller.commands = "devices"``) and reads x_a, ẋ_a (``wants = ("amd_disp",
+                   "amd_vel")``); the built-in one is ``lqr-amd``, an LQR on :meth:`ActuatorSpec.augmented`. A
+                   controller of net storey forces U is mapped as documented by :meth:`ActuatorSpec.command_map`:
+                   the AMD is asked for f = −U_n, the roof's command (the other storeys' cannot be realised and
+                   are reported as applied zero); the AMD's mass then moves as that force drives it.
 """
 
 from __future__ import annotations
@@ -149,6 +153,44 @@ class ActuatorSpec:
         col = np.zeros((n, 1))
         col[-1, 0] = -1.0
         return col
+
+    def amd_mass(self, structure) -> float:
+        """m_a, kg: ``amd_mass_ratio`` × the total storey mass of ``structure``."""
+        return self.amd_mass_ratio * float(np.sum(np.diag(structure.M)))
+
+    def augmented(self, structure, amd_height: float = 1.0):
+        """The linear model of the building with its active mass damper, n + 1 DOFs q = [d; x_a].
+
+        d relative to the ground, x_a the AMD's displacement relative to the roof (``amd_joint``). The AMD's
+        absolute acceleration is ẍg + d̈_n + ẍ_a, so
+
+            M_a = [[M + m_a e_n e_nᵀ, m_a e_n], [m_a e_nᵀ, m_a]],  C_a = blkdiag(C, c_a),  K_a = blkdiag(K, k_a),
+            M_a q̈ + C_a q̇ + K_a q = e_{n+1} f + [I; 0] ω0 − M_a [1; 0] ẍg,
+
+        k_a = m_a (2π f_a)², c_a = 2 ζ_a m_a (2π f_a) (zero without ``amd_frequency``). Returned as a
+        :class:`~dobc_mj.model.structure.Structure` (Bω = M_a [1; 0]) whose last DOF is the AMD: its
+        ``state_space()`` B column n+1 is the AMD force f.
+        """
+        if self.placement != "amd":
+            raise ValueError(f"ActuatorSpec.augmented: the placement is {self.placement!r}, not 'amd'")
+        from dobc_mj.model.structure import Structure
+
+        n = structure.n
+        m_a = self.amd_mass(structure)
+        w = 0.0 if self.amd_frequency is None else 2 * math.pi * self.amd_frequency
+        M = np.zeros((n + 1, n + 1))
+        M[:n, :n] = structure.M
+        M[n - 1, n - 1] += m_a
+        M[n - 1, n] = M[n, n - 1] = M[n, n] = m_a
+        C = np.zeros((n + 1, n + 1))
+        C[:n, :n] = structure.C
+        C[n, n] = 2 * self.amd_damping_ratio * m_a * w
+        K = np.zeros((n + 1, n + 1))
+        K[:n, :n] = structure.K
+        K[n, n] = m_a * w * w
+        r = np.append(np.ones(n), 0.0)
+        heights = np.append(np.asarray(structure.heights, float), amd_height)
+        return Structure(M, C, K, B_omega=M @ r, heights=heights, name=f"{structure.name} + AMD")
 
     def describe(self) -> str:
         """One line for reports."""
