@@ -418,7 +418,7 @@ def _row(name: str, task: EpisodeTask, out: dict, ref: dict) -> dict:
         row["duration_s"] = (ref_m.duration if ref_m is not None and not ref_m.diverged else m.duration) - task.tail
         peaks.update(
             peak_drift_ratio=float(np.max(m.peak_drift_ratio)), peak_acc_abs=float(np.max(m.peak_acc_abs)),
-            peak_inertial_base_shear=m.peak_inertial_base_shear, peak_force=float(np.max(m.peak_U)),
+            peak_inertial_base_shear=m.peak_inertial_base_shear, peak_force=float(np.max(m.peak_U if m.peak_device_force is None else m.peak_device_force)),
             peak_power=m.peak_power,
         )  # fmt: skip
         if m.diverged:

@@ -14,14 +14,17 @@ J4    normed drift ratio                                        max_i ‖δ_i‖
 J5    normed absolute acceleration                              max_i ‖ẍ_ai‖            /  same, unc.
 J6    normed base shear                                         ‖F_b‖                   /  same, unc.
 J11   peak control force                                        max_{t,l} |f_l(t)| / W
-J13   peak control power                                        max_t Σ_l |f_l(t) ḋ_l(t)| / (ḋ^max W)
+J13   peak control power                                        max_t Σ_l |f_l(t) v_l(t)| / (ḋ^max W)
 ====  ========================================================  =====================================
 
 ‖y‖ = sqrt(1/t_f ∫₀^{t_f} y² dt) (trapezoidal rule on the samples), W = Σ m_i g the *nominal* building's weight
 (``benchmark_criteria(..., weight=)``; a perturbed plant is still scored against it), ḋ^max the
-peak storey velocity relative to the ground of the uncontrolled run. The actuators of this testbed push each
-storey against the ground, so the power of actuator l is f_l ḋ_l with ḋ_l the storey velocity *relative to the
-ground* (the benchmarks' actuators sit between floors and use the inter-storey velocity). The formulas and
+peak storey velocity relative to the ground of the uncontrolled run. f_l is the force of *device* l and v_l
+the velocity across it (``SimResult.device_force`` / ``device_velocity``): for the paper's ground-reacting
+actuators f_l = U_l and v_l = ḋ_l, the storey velocity relative to the ground; for inter-storey devices (as
+the benchmarks') f_l is the device's own force and v_l the drift rate ḋ_l − ḋ_{l−1}; for an active mass
+damper f is the force between the roof and its mass and v the mass's velocity relative to the roof. A run
+without device records (any object with ``U`` and ``d_dot`` only) is scored on U and ḋ. The formulas and
 conventions are written out in ``docs/criteria.md``.
 
 A run that diverged has an unbounded response: its criteria are ``inf`` (and ``diverged`` is set), never NaN.
@@ -136,13 +139,16 @@ class ResponseMetrics:
     peak_U_ratio : (n,) ndarray, dimensionless
         ``peak_U`` over the storey weight m_i g.
     peak_power : float, W
-        max_t Σ_l |f_l(t) ḋ_l(t)|, actuator l between storey l and the ground.
+        max_t Σ_l |f_l(t) v_l(t)| over the devices (f_l the device's force, v_l the velocity across it; for
+        ground devices f = U and v = ḋ).
     masses : (n,) ndarray, kg
     heights : (n,) ndarray, m
     weight : float, N
         W = g Σ m_i.
     divergence : Divergence or None
         Copied from the run.
+    peak_device_force : (m,) ndarray, N
+        Peak force of each device (``run.device_force``; ``peak_U`` for a run without device records): J11's.
     """
 
     n: int
@@ -167,6 +173,7 @@ class ResponseMetrics:
     heights: np.ndarray
     weight: float
     divergence: object = None
+    peak_device_force: np.ndarray | None = None
 
     @property
     def diverged(self) -> bool:
@@ -200,7 +207,7 @@ def response_metrics(run) -> ResponseMetrics:
     run : SimResult or similar
         Needs ``t`` (N,) s; ``d``, ``d_dot`` (N, n) m, m/s; ``acc_abs`` (N, n) m/s²; ``drift`` (N, n) m;
         ``base_shear`` (N,) N; ``U`` (N, n) N; ``masses`` (n,) kg; ``heights`` (n,) m; optionally
-        ``divergence``.
+        ``divergence`` and the device records ``device_force``, ``device_velocity`` (N, m) N, m/s (J11, J13).
 
     Returns
     -------
@@ -224,7 +231,15 @@ def response_metrics(run) -> ResponseMetrics:
     F_b = acc @ m
     storey_weight = m * G
     peak_U = _peak(U)
-    power = np.sum(np.abs(U * d_dot), axis=1)
+    f, v = getattr(run, "device_force", None), getattr(run, "device_velocity", None)
+    if f is None or v is None:  # no device records: the storey forces and velocities (ground devices)
+        f, v = U, d_dot
+    else:
+        f, v = np.asarray(f, float), np.asarray(v, float)
+        if f.ndim != 2 or f.shape[0] != N or v.shape != f.shape:
+            raise ValueError(f"run.device_force and run.device_velocity must both be (N, m) with N = {N}, "
+                             f"got {f.shape} and {v.shape}")  # fmt: skip
+    power = np.sum(np.abs(f * v), axis=1)
     return ResponseMetrics(
         n=n,
         samples=N,
@@ -248,6 +263,7 @@ def response_metrics(run) -> ResponseMetrics:
         heights=_frozen(h),
         weight=float(np.sum(storey_weight)),
         divergence=getattr(run, "divergence", None),
+        peak_device_force=_frozen(_peak(f)),
     )
 
 
@@ -269,9 +285,9 @@ class BenchmarkCriteria:
     J4, J5, J6 : float
         Normed (RMS) versions of J1, J2, J3.
     J11 : float
-        Peak control force over the building weight W.
+        Peak device force over the building weight W.
     J13 : float
-        Peak control power over ḋ^max_unc · W.
+        Peak control power (devices' forces × the velocities across them) over ḋ^max_unc · W.
     diverged : bool
     """
 
@@ -348,7 +364,7 @@ def benchmark_criteria(run, reference, *, weight: float | None = None) -> Benchm
         J4=float(np.max(c.rms_drift_ratio)) / ref["RMS inter-storey drift ratio"],
         J5=float(np.max(c.rms_acc_abs)) / ref["RMS absolute acceleration"],
         J6=c.rms_inertial_base_shear / ref["RMS inertial base shear"],
-        J11=float(np.max(c.peak_U)) / W,
+        J11=float(np.max(c.peak_U if c.peak_device_force is None else c.peak_device_force)) / W,
         J13=c.peak_power / (v_max * W),
     )
 
