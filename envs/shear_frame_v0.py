@@ -113,7 +113,9 @@ class ShearFrameEnv(gymnasium.Env):
     | ``interstorey`` | (n,)   | device between floors l−1 and l (+f_l on l, −f_l on l−1) | ``u_l`` on tendon ``drift_l`` |
 
     The net storey forces they deliver are U = S f (``ActuatorSpec.force_map``), reported as ``info["U"]``;
-    the device forces themselves as ``info["device_force"]``. The active mass damper is not available in the env.
+    the device forces themselves as ``info["device_force"]``. With ``placement="amd"`` the action has one entry,
+    the force f = a · capacity on the AMD's mass (``u_amd`` on ``amd_joint``; the roof takes −f), and the
+    observation ends with the AMD's stroke and velocity relative to the roof.
 
     ## Observation Space
 
@@ -129,8 +131,11 @@ class ShearFrameEnv(gymnasium.Env):
     | n + i − 1     | ḋ_i, storey i velocity relative to ground      | -Inf | Inf | joint ``x_i`` (``v_i``) | m/s  |
     | 2n            | ẍg, ground acceleration (``obs_ground_acc``)   | -Inf | Inf | ``ground_acc``         | m/s² |
     | 2n[+1] + i − 1| ẍa,i, storey i absolute acc. (``obs_acc_abs``) | -Inf | Inf | ``acc_i`` (x axis)     | m/s² |
+    | last 2        | x_a, ẋ_a: AMD stroke, velocity (AMD devices)   | -Inf | Inf | ``amd_disp``, ``amd_vel`` | m, m/s |
 
     (i = 1 … n; ``d_i``, ``v_i`` are jointpos/jointvel sensors, ``ground_acc``, ``acc_i`` accelerometers.)
+    ``env.channels`` maps each reading name (``"d"``, ``"v"``, ``"ground_acc"``, ``"acc_abs"``, ``"amd_disp"``,
+    ``"amd_vel"``) to its slice of the observation.
 
     With ``sensors`` (a :class:`~dobc_mj.model.devices.SensorSpec`) every channel is what the instruments give:
     the MuJoCo sensors ``meas_d_i``, ``meas_v_i``, ``meas_ground_acc``, ``meas_acc_i`` with the spec's delay
@@ -339,9 +344,15 @@ class ShearFrameEnv(gymnasium.Env):
         self.command_map = None if self.devices is None else self.devices.command_map(n)
         self.obs_ground_acc = bool(obs_ground_acc)
         self.obs_acc_abs = bool(obs_acc_abs)
-        self.obs_dim = 2 * n + int(self.obs_ground_acc) + n * int(self.obs_acc_abs)
+        self.amd = self.devices is not None and self.devices.placement == "amd"
+        self.obs_dim = 2 * n + int(self.obs_ground_acc) + n * int(self.obs_acc_abs) + 2 * int(self.amd)
         # the sensor readings of the observation, in its order (ShearFrameSim.READINGS)
-        self._readings = ("d", "v") + ("ground_acc",) * self.obs_ground_acc + ("acc_abs",) * self.obs_acc_abs
+        self._readings = (("d", "v") + ("ground_acc",) * self.obs_ground_acc + ("acc_abs",) * self.obs_acc_abs
+                          + ("amd_disp", "amd_vel") * self.amd)  # fmt: skip
+        widths = {"d": n, "v": n, "ground_acc": 1, "acc_abs": n, "amd_disp": 1, "amd_vel": 1}
+        ends = np.cumsum([widths[r] for r in self._readings])
+        #: Observation channels by reading name (ShearFrameSim.READINGS) → slice of the observation.
+        self.channels = {r: slice(int(e - widths[r]), int(e)) for r, e in zip(self._readings, ends)}
         if observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {', '.join(OBSERVATIONS)}, got {observation!r}")
         self.observation = observation
@@ -505,13 +516,16 @@ class ShearFrameEnv(gymnasium.Env):
             parts = [d_ref, w1 * d_ref]
         acc = 1.0 if self.observation == "si" else self.acc_ref
         parts += [np.full(int(self.obs_ground_acc), acc), np.full(n * int(self.obs_acc_abs), acc)]
+        if self.amd:  # the AMD's stroke and velocity on the roof's scales
+            parts += [parts[0][-1:], parts[1][-1:]]
         return np.concatenate(parts)
 
     def _obs_bound_si(self) -> np.ndarray:
         n = self.n
         lim = float(np.sum(self.structure.heights)) if self.divergence_limit is None else self.divergence_limit
+        amd = [10 * lim, _VEL_BOUND] if self.amd else []
         return np.concatenate([np.full(n, 10 * lim), np.full(n, _VEL_BOUND),
-                               np.full(self.obs_dim - 2 * n, _ACC_BOUND)])  # fmt: skip
+                               np.full(self.obs_dim - 2 * n - len(amd), _ACC_BOUND), amd])  # fmt: skip
 
     def _exosystem(self, disturbance, xi0) -> Exosystem | None:
         if disturbance is False or disturbance is None:
@@ -578,6 +592,9 @@ class ShearFrameEnv(gymnasium.Env):
                 parts.append(sd[self._gacc_adr : self._gacc_adr + 1])
             if self.obs_acc_abs:
                 parts.append(sd[self._acc_adr])
+        if self.amd:
+            lay, data = self.sim.layout, self.sim.data
+            parts.append(np.array([data.qpos[lay.amd_qadr], data.qvel[lay.amd_vadr]]))
         return np.concatenate(parts)
 
     def _observe(self, d, d_dot) -> np.ndarray:
@@ -766,6 +783,9 @@ def run_episode(
 ) -> dict[str, Any]:
     """Drive ``env`` with ``controller`` for one episode and return the trajectory.
 
+    A controller with ``wants`` (output feedback) receives those readings from the observation channels
+    (``env.channels``; in SI) through ``measure`` before each call.
+
     The controller is reset with the env's control period; at every step it receives the current time t_k
     and the *observed* (noisy, delayed if so configured) d = obs[:n], ḋ = obs[n:2n], and its force U_k (N)
     is sent as the action U_k / F_i (the env clips it to the force limit). With the env's ``devices``, a
@@ -808,7 +828,15 @@ def run_episode(
     diagnostics = collections.defaultdict(list)
     terminated = truncated = False
     divergence = None
+    wants = tuple(getattr(controller, "wants", ()) or ())
+    missing = [w for w in wants if w not in base.channels]
+    if missing:
+        raise ValueError(f"run_episode: {getattr(controller, 'name', 'the controller')} reads {', '.join(missing)}, "
+                         f"which the env does not observe (obs_ground_acc / obs_acc_abs / AMD devices)")  # fmt: skip
     while not (terminated or truncated):
+        if wants:  # output feedback: the readings it wants, from the observation (in SI)
+            z = obs * base.obs_scale
+            controller.measure({w: z[base.channels[w]].copy() for w in wants})
         U_req = np.asarray(controller(base.time, obs[:n].copy(), obs[n : 2 * n].copy()), float)
         if not np.all(np.isfinite(U_req)):
             divergence = f"the controller asked for a non-finite force at t = {base.time:.3f} s: {U_req}"

@@ -62,6 +62,9 @@ class ShearFrameVectorEnv(VectorEnv):
             raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
         self.num_envs = N = int(num_envs)
         self.template = env = ShearFrameEnv(**kwargs)  # validates every argument; defines spaces and scales
+        if env.amd:
+            raise ValueError("the vector env does not support devices with placement 'amd' (its observation holds "
+                             "the AMD's state); use the single env (vectorization_mode='sync')")  # fmt: skip
         self.n = env.n
         self.single_action_space, self.single_observation_space = env.action_space, env.observation_space
         self.action_space = batch_space(self.single_action_space, N)

@@ -124,3 +124,22 @@ def test_vector_env_with_devices_equals_the_single_env():
 def test_bad_specs_are_clear_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
         ShearFrameEnv(duration=1.0, **kwargs)
+
+
+def test_amd_env_runs_lqr_amd_as_the_simulation_does(paper):
+    dev = ActuatorSpec(placement="amd", capacity=2e6)
+    env = ShearFrameEnv(devices=dev, duration=2.0)
+    check_env(env, skip_render_check=True)
+    assert env.action_space.shape == (1,) and env.channels["amd_vel"] == slice(9, 10)
+    out = run_episode(env, make_controller("lqr-amd", paper, devices=dev), seed=0)
+    spec = env.episode_spec
+    res = ShearFrameSim(paper, devices=dev).run_record(
+        spec.motion(), controller=make_controller("lqr-amd", paper, devices=dev), control_period=spec.control_period,
+        exosystem=spec.exosystem())  # fmt: skip
+    np.testing.assert_allclose(out["d"], res.d, rtol=0, atol=1e-12 * np.max(np.abs(res.d)))
+    np.testing.assert_allclose(out["obs"][:, 8], res.device_stroke[:, 0], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(out["U_requested"][:, 0], res.U_request[:-1, -1] * -1, rtol=1e-12)
+    with pytest.raises(ValueError, match="amd"):
+        ShearFrameVectorEnv(2, devices=dev)
+    with pytest.raises(ValueError, match="amd_disp"):  # its readings are not in this env's observation
+        run_episode(ShearFrameEnv(devices=INTER, duration=1.0), make_controller("lqr-amd", paper))
