@@ -517,7 +517,8 @@ def _cmd_compare(args) -> int:
         motion = _record(r, args.duration)
         _timing(args.timestep, args.control_period, motion.duration)
     start = time.perf_counter()
-    rows = run_suite(ctrls, records, scales, perts, duration=args.duration,
+    every = args.controllers.strip().lower() == "all"  # run_suite keeps those that can drive the devices
+    rows = run_suite(None if every else ctrls, records, scales, perts, duration=args.duration,
                      workers=args.workers, progress=not args.no_progress, disturbance=not args.no_disturbance,
                      timestep=args.timestep, control_period=args.control_period,
                      force_limit=args.force_limit, force_ratio=_force_ratio(args.force_ratio), tail=tail,

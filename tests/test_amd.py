@@ -122,3 +122,16 @@ def test_lqr_amd_needs_an_amd(paper, elcentro):
         AMDLQRController(paper, ActuatorSpec(placement="interstorey"))
     with pytest.raises(ValueError, match="amd_mass_ratio"):
         ActuatorSpec(placement="amd", amd_mass_ratio=-0.01)
+
+
+def test_compare_keeps_amd_controllers_to_amd_devices():
+    from dobc_mj.control.registry import required_placement
+    from dobc_mj.evaluation.compare import run_suite
+
+    assert required_placement("lqr-amd") == "amd" and required_placement("lqr") is None
+    with pytest.raises(ValueError, match="placement 'amd'.*--devices amd"):
+        run_suite(["lqr", "lqr-amd"], ["elcentro"], duration=1.0, workers=1, progress=False)
+    rows = run_suite(["lqr-amd"], ["elcentro"], perturbations=["nominal"], duration=2.0, tail=0.0, workers=1,
+                     progress=False, devices=ActuatorSpec(placement="amd", capacity=3e6), force_ratio=None)  # fmt: skip
+    assert [r["status"] for r in rows] == ["ok"] and 0 < rows[0]["J1"] < 1
+    assert rows[0]["peak_force"] <= 3e6 * (1 + 1e-12)

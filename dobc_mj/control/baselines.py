@@ -229,6 +229,10 @@ def default_amd_lqr_weights(structure: Structure, devices, r: float = DEFAULT_AM
     Q = blkdiag(K, k_s, M, 0): the building's strain and kinetic energy (relative to the ground, as
     :func:`default_lqr_weights`) plus the AMD's stroke x_a weighted by a spring k_s = ``stroke_weight`` · m_a ω_1²
     (ω_1 the building's first mode); R = r (m/N), the same force price as the storey LQR.
+
+    With the default AMD (1 % of the building's mass, no spring) on El Centro 1940 (31 s, no ω0) these give
+    J1 = 0.68, a peak force of 4.5 % of the building's weight and a peak stroke of 0.43 m; a stroke weight of
+    0.3 gives J1 = 0.59 for 0.61 m and 5.4 % (the trade-off the default leans to the stroke side of).
     """
     if not (np.isfinite(r) and r > 0) or not (np.isfinite(stroke_weight) and stroke_weight > 0):
         raise ValueError(f"AMD LQR weights r and stroke_weight must be positive, got {r!r} and {stroke_weight!r}")

@@ -45,6 +45,7 @@ __all__ = [
     "register_controller_family",
     "registered_factories",
     "registered_families",
+    "required_placement",
     "unregister_controller",
     "unregister_controller_family",
 ]
@@ -58,6 +59,7 @@ ControllerFactory = Callable[..., Controller]
 _FACTORIES: dict[str, ControllerFactory] = {}
 _BUILTIN: set[str] = set()
 _FAMILIES: dict[str, Callable[..., Controller]] = {}
+_PLACEMENTS: dict[str, str] = {}  # name → the device placement the controller needs
 _BUILTIN_FAMILIES: set[str] = set()
 
 
@@ -80,7 +82,8 @@ def _key(name: str) -> str:
     return name.strip().lower().replace("_", "-").replace("+", "-")
 
 
-def register_controller(name: str, factory: ControllerFactory, *, replace: bool = False) -> None:
+def register_controller(name: str, factory: ControllerFactory, *, replace: bool = False,
+                        placement: str | None = None) -> None:
     """Make ``factory`` available as controller ``name`` (case-insensitive; ``_`` and ``+`` read as ``-``).
 
     Parameters
@@ -90,6 +93,9 @@ def register_controller(name: str, factory: ControllerFactory, *, replace: bool 
         ``factory(structure, **options) -> Controller``.
     replace : bool
         Allow replacing an existing registration (never a built-in).
+    placement : str, optional
+        The device placement the controller needs (``"amd"`` for a controller of an active mass damper), or
+        None: it commands storey forces and runs on any devices. See :func:`required_placement`.
     """
     key = _key(name)
     if not callable(factory):
@@ -99,6 +105,10 @@ def register_controller(name: str, factory: ControllerFactory, *, replace: bool 
     if key in _FACTORIES and not replace and factory is not _FACTORIES[key]:
         raise ValueError(f"controller {key!r} is already registered (pass replace=True to replace it)")
     _FACTORIES[key] = factory
+    if placement is None:
+        _PLACEMENTS.pop(key, None)
+    else:
+        _PLACEMENTS[key] = str(placement)
 
 
 def register_controller_family(prefix: str, loader: Callable[..., Controller], *, replace: bool = False) -> None:
@@ -157,6 +167,15 @@ def unregister_controller(name: str) -> None:
     if key in _BUILTIN:
         raise ValueError(f"controller {key!r} is built in and cannot be removed")
     _FACTORIES.pop(key, None)
+    _PLACEMENTS.pop(key, None)
+
+
+def required_placement(name: str) -> str | None:
+    """The device placement controller ``name`` needs (e.g. ``"amd"`` for ``lqr-amd``), or None when it
+    commands net storey forces and runs on any devices."""
+    if not isinstance(name, str) or _split(name) is not None:
+        return None
+    return _PLACEMENTS.get(_key(name))
 
 
 def controller_names() -> tuple[str, ...]:
@@ -262,7 +281,7 @@ def _dobc_lqr(structure, *, observer="paper", **_):
 for _name, _factory in (("uncontrolled", _uncontrolled), ("lqr", _lqr), ("hinf", _hinf), ("tsmc", _tsmc),
                         ("dobc-tsmc", _dobc_tsmc), ("dobc-lqr", _dobc_lqr), ("lqg", _lqg),
                         ("lqr-amd", _lqr_amd)):  # fmt: skip
-    register_controller(_name, _factory)
+    register_controller(_name, _factory, placement="amd" if _name == "lqr-amd" else None)
     _BUILTIN.add(_name)
 
 

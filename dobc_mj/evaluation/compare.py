@@ -545,15 +545,23 @@ def run_suite(
         One row per controlled run with the keys :data:`ROW_FIELDS` (see the module docstring for
         ``status``). Order: controllers, records, scales, perturbations as given.
     """
-    from dobc_mj.control.registry import is_controller_name
+    from dobc_mj.control.registry import is_controller_name, required_placement
 
     names = controller_names()
+    placement = "ground" if devices is None else devices.placement
+    if controllers is None:  # every controller that can drive these devices
+        names = tuple(c for c in names if required_placement(c) in (None, placement))
     controllers = list(dict.fromkeys(names if controllers is None else controllers))
     if not controllers:
         raise ValueError("no controller to compare")
     unknown = [c for c in controllers if not is_controller_name(c)]
     if unknown:
         raise ValueError(f"unknown controller(s) {', '.join(map(repr, unknown))}; expected some of {', '.join(names)}")
+    for c in controllers:
+        need = required_placement(c)
+        if need not in (None, placement):
+            raise ValueError(f"controller {c!r} drives devices with placement {need!r} but the devices are "
+                             f"{placement!r}: give devices=ActuatorSpec(placement={need!r}) (--devices {need})")  # fmt: skip
     if cases is not None:
         cases = list(dict.fromkeys((str(r), float(sc)) for r, sc in cases))
         if not cases:
