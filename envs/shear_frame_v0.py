@@ -809,7 +809,9 @@ def run_episode(
     -------
     dict
         N = number of steps taken. ``t`` (N+1,) s; ``d``, ``d_dot``, ``drift`` (N+1, n) m, m/s, m (true
-        state at t_0 … t_N); ``obs`` (N+1, obs_dim); ``action``, ``U`` (applied, N), ``U_requested`` (N),
+        state at t_0 … t_N); ``obs`` (N+1, obs_dim); ``device_force`` (N, m) N (each device's force);
+        ``action``, ``U`` (applied, N), ``U_requested`` (N; (N, m) device commands for a controller whose
+        ``commands`` is ``"devices"``),
         ``acc_abs`` (m/s²), ``omega0`` (N) — each (N, n), and ``ground_acc`` (N,) m/s², at t_0 … t_{N−1};
         ``reward``, ``reward_drift``, ``reward_acc``, ``reward_ctrl`` (N,); ``diagnostics``: dict of
         (N, ...) controller signals; ``terminated``, ``truncated`` (bool); ``divergence`` (str or None).
@@ -850,7 +852,8 @@ def run_episode(
         steps["action"].append(action)
         steps["U_requested"].append(U_req)
         steps["reward"].append(reward)
-        for key in ("U", "acc_abs", "omega0", "ground_acc", "reward_drift", "reward_acc", "reward_ctrl"):
+        for key in ("U", "device_force", "acc_abs", "omega0", "ground_acc", "reward_drift", "reward_acc",
+                    "reward_ctrl"):  # fmt: skip
             steps[key].append(info[key])
         t.append(info["t"])
         d.append(info["d"])
@@ -863,9 +866,10 @@ def run_episode(
     out = {"t": np.array(t), "d": np.array(d), "d_dot": np.array(d_dot), "drift": np.array(drift),
            "obs": np.array(observations)}  # fmt: skip
     m = base.m
-    shapes = {"action": (m,), "U_requested": (m if devcmd else n,), "U": (n,), "acc_abs": (n,), "omega0": (n,)}
-    for key in ("action", "U_requested", "U", "acc_abs", "omega0", "ground_acc", "reward", "reward_drift",
-                "reward_acc", "reward_ctrl"):  # fmt: skip
+    shapes = {"action": (m,), "U_requested": (m if devcmd else n,), "U": (n,), "device_force": (m,), "acc_abs": (n,),
+              "omega0": (n,)}  # fmt: skip
+    for key in ("action", "U_requested", "U", "device_force", "acc_abs", "omega0", "ground_acc", "reward",
+                "reward_drift", "reward_acc", "reward_ctrl"):  # fmt: skip
         out[key] = np.array(steps[key], float).reshape((N,) + shapes.get(key, ()))
     out["diagnostics"] = {k: np.array(v) for k, v in diagnostics.items()}
     out |= {"terminated": bool(terminated), "truncated": bool(truncated), "divergence": divergence}

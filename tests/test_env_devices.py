@@ -139,6 +139,7 @@ def test_amd_env_runs_lqr_amd_as_the_simulation_does(paper):
     np.testing.assert_allclose(out["d"], res.d, rtol=0, atol=1e-12 * np.max(np.abs(res.d)))
     np.testing.assert_allclose(out["obs"][:, 8], res.device_stroke[:, 0], rtol=0, atol=1e-15)
     np.testing.assert_allclose(out["U_requested"][:, 0], res.U_request[:-1, -1] * -1, rtol=1e-12)
+    np.testing.assert_allclose(out["device_force"][:, 0], res.device_force[:-1, 0], rtol=0, atol=1e-9)
     with pytest.raises(ValueError, match="amd"):
         ShearFrameVectorEnv(2, devices=dev)
     with pytest.raises(ValueError, match="amd_disp"):  # its readings are not in this env's observation
