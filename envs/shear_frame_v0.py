@@ -243,6 +243,7 @@ class ShearFrameEnv(gymnasium.Env):
 
     - v0: initial version (MuJoCo 4.0, Gymnasium 1.4). Before the first release its episode defaults became the
       shared episode spec's (ω0 on by default), the action space float32 and the observation bounds finite.
+      ``devices`` / ``sensors`` added (the defaults leave every space, reward and trajectory unchanged).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1 / DEFAULT_CONTROL_PERIOD)}
