@@ -19,8 +19,10 @@ lqr,policy:PATH``). The name string is what travels to worker processes; the fil
 
 A factory is called as ``factory(structure, **options)`` with the *nominal* structure the controller is
 designed on (never the perturbed plant). Options the built-ins understand: ``observer`` (``"paper"`` or
-``"lmi"``) and ``gains`` (:class:`~dobc_mj.control.tsmc.TSMCGains`); a factory may ignore options it does
-not use by accepting ``**options``.
+``"lmi"``), ``gains`` (:class:`~dobc_mj.control.tsmc.TSMCGains`) and ``devices`` (an
+:class:`~dobc_mj.model.devices.ActuatorSpec`: ``lqr-amd`` is designed on the AMD it describes; ``compare``
+passes it when the building has an active mass damper); a factory may ignore options it does not use by
+accepting ``**options``.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ __all__ = [
     "register_controller_family",
     "registered_factories",
     "registered_families",
+    "required_placement",
     "unregister_controller",
     "unregister_controller_family",
 ]
@@ -56,6 +59,7 @@ ControllerFactory = Callable[..., Controller]
 _FACTORIES: dict[str, ControllerFactory] = {}
 _BUILTIN: set[str] = set()
 _FAMILIES: dict[str, Callable[..., Controller]] = {}
+_PLACEMENTS: dict[str, str] = {}  # name → the device placement the controller needs
 _BUILTIN_FAMILIES: set[str] = set()
 
 
@@ -78,7 +82,8 @@ def _key(name: str) -> str:
     return name.strip().lower().replace("_", "-").replace("+", "-")
 
 
-def register_controller(name: str, factory: ControllerFactory, *, replace: bool = False) -> None:
+def register_controller(name: str, factory: ControllerFactory, *, replace: bool = False,
+                        placement: str | None = None) -> None:
     """Make ``factory`` available as controller ``name`` (case-insensitive; ``_`` and ``+`` read as ``-``).
 
     Parameters
@@ -88,6 +93,9 @@ def register_controller(name: str, factory: ControllerFactory, *, replace: bool 
         ``factory(structure, **options) -> Controller``.
     replace : bool
         Allow replacing an existing registration (never a built-in).
+    placement : str, optional
+        The device placement the controller needs (``"amd"`` for a controller of an active mass damper), or
+        None: it commands storey forces and runs on any devices. See :func:`required_placement`.
     """
     key = _key(name)
     if not callable(factory):
@@ -97,6 +105,10 @@ def register_controller(name: str, factory: ControllerFactory, *, replace: bool 
     if key in _FACTORIES and not replace and factory is not _FACTORIES[key]:
         raise ValueError(f"controller {key!r} is already registered (pass replace=True to replace it)")
     _FACTORIES[key] = factory
+    if placement is None:
+        _PLACEMENTS.pop(key, None)
+    else:
+        _PLACEMENTS[key] = str(placement)
 
 
 def register_controller_family(prefix: str, loader: Callable[..., Controller], *, replace: bool = False) -> None:
@@ -155,6 +167,15 @@ def unregister_controller(name: str) -> None:
     if key in _BUILTIN:
         raise ValueError(f"controller {key!r} is built in and cannot be removed")
     _FACTORIES.pop(key, None)
+    _PLACEMENTS.pop(key, None)
+
+
+def required_placement(name: str) -> str | None:
+    """The device placement controller ``name`` needs (e.g. ``"amd"`` for ``lqr-amd``), or None when it
+    commands net storey forces and runs on any devices."""
+    if not isinstance(name, str) or _split(name) is not None:
+        return None
+    return _PLACEMENTS.get(_key(name))
 
 
 def controller_names() -> tuple[str, ...]:
@@ -227,6 +248,12 @@ def _lqg(structure, **_):
     return LQGController(structure)
 
 
+def _lqr_amd(structure, *, devices=None, **_):
+    from dobc_mj.control.baselines import AMDLQRController
+
+    return AMDLQRController(structure, devices if devices is not None and devices.placement == "amd" else None)
+
+
 def _hinf(structure, **_):
     from dobc_mj.control.baselines import HinfStateFeedback
 
@@ -252,8 +279,9 @@ def _dobc_lqr(structure, *, observer="paper", **_):
 
 
 for _name, _factory in (("uncontrolled", _uncontrolled), ("lqr", _lqr), ("hinf", _hinf), ("tsmc", _tsmc),
-                        ("dobc-tsmc", _dobc_tsmc), ("dobc-lqr", _dobc_lqr), ("lqg", _lqg)):  # fmt: skip
-    register_controller(_name, _factory)
+                        ("dobc-tsmc", _dobc_tsmc), ("dobc-lqr", _dobc_lqr), ("lqg", _lqg),
+                        ("lqr-amd", _lqr_amd)):  # fmt: skip
+    register_controller(_name, _factory, placement="amd" if _name == "lqr-amd" else None)
     _BUILTIN.add(_name)
 
 

@@ -286,7 +286,8 @@ class EpisodeTask:
                            which=self.perturbation.which, disturbance=self.disturbance, xi0=self.xi0,
                            control_period=self.timestep if self.control_period is None else self.control_period,
                            timestep=self.timestep, force_ratio=self.force_ratio, force_limit=self.force_limit,
-                           duration=self.duration, tail=self.tail)  # fmt: skip
+                           duration=self.duration, tail=self.tail, devices=self.devices,
+                           sensors=self.sensors)  # fmt: skip
 
     def reference(self) -> "EpisodeTask":
         """The uncontrolled run of the same episode."""
@@ -310,10 +311,14 @@ def episode_motion(record: str, scale: float = 1.0, duration: float | None = Non
 
 
 @functools.lru_cache(maxsize=None)
-def _controller(name: str):
-    """One controller per name and process (designs such as H∞ solve an LMI); reset before every run."""
+def _controller(name: str, devices=None):
+    """One controller per name (and AMD) and process (designs such as H∞ solve an LMI); reset before every
+    run. With an active mass damper its spec is passed as the option ``devices`` (``lqr-amd`` is designed on
+    it); other devices leave the designs alone."""
     from dobc_mj.control.registry import make_controller
 
+    if devices is not None and devices.placement == "amd":
+        return make_controller(name, _nominal(), devices=devices)
     return make_controller(name, _nominal())
 
 
@@ -335,7 +340,7 @@ def run_episode(task: EpisodeTask) -> dict:
         plant = task.perturbation.plant(nominal)
         motion = spec.motion()
         record_end = motion.duration - spec.tail
-        ctrl = None if task.controller is None else _controller(task.controller)
+        ctrl = None if task.controller is None else _controller(task.controller, task.devices)
         if task.devices is not None:  # the devices carry their own capacity (the spec's force ratio does not apply)
             limits, capacity, T = None, task.devices.capacity, task.devices.command_map(plant.n)
         else:
@@ -413,7 +418,7 @@ def _row(name: str, task: EpisodeTask, out: dict, ref: dict) -> dict:
         row["duration_s"] = (ref_m.duration if ref_m is not None and not ref_m.diverged else m.duration) - task.tail
         peaks.update(
             peak_drift_ratio=float(np.max(m.peak_drift_ratio)), peak_acc_abs=float(np.max(m.peak_acc_abs)),
-            peak_inertial_base_shear=m.peak_inertial_base_shear, peak_force=float(np.max(m.peak_U)),
+            peak_inertial_base_shear=m.peak_inertial_base_shear, peak_force=float(np.max(m.peak_U if m.peak_device_force is None else m.peak_device_force)),
             peak_power=m.peak_power,
         )  # fmt: skip
         if m.diverged:
@@ -540,15 +545,23 @@ def run_suite(
         One row per controlled run with the keys :data:`ROW_FIELDS` (see the module docstring for
         ``status``). Order: controllers, records, scales, perturbations as given.
     """
-    from dobc_mj.control.registry import is_controller_name
+    from dobc_mj.control.registry import is_controller_name, required_placement
 
     names = controller_names()
+    placement = "ground" if devices is None else devices.placement
+    if controllers is None:  # every controller that can drive these devices
+        names = tuple(c for c in names if required_placement(c) in (None, placement))
     controllers = list(dict.fromkeys(names if controllers is None else controllers))
     if not controllers:
         raise ValueError("no controller to compare")
     unknown = [c for c in controllers if not is_controller_name(c)]
     if unknown:
         raise ValueError(f"unknown controller(s) {', '.join(map(repr, unknown))}; expected some of {', '.join(names)}")
+    for c in controllers:
+        need = required_placement(c)
+        if need not in (None, placement):
+            raise ValueError(f"controller {c!r} drives devices with placement {need!r} but the devices are "
+                             f"{placement!r}: give devices=ActuatorSpec(placement={need!r}) (--devices {need})")  # fmt: skip
     if cases is not None:
         cases = list(dict.fromkeys((str(r), float(sc)) for r, sc in cases))
         if not cases:
@@ -563,8 +576,6 @@ def run_suite(
         raise ValueError("give the capacity either as force_limit or in devices (ActuatorSpec.capacity), not both")
     if devices is not None:
         devices.check(float(timestep))
-        if devices.placement == "amd":
-            raise ValueError("devices: the 'amd' placement cannot drive storey-force controllers yet")
     if sensors is not None:
         sensors.check(float(timestep))
     perts = [parse_perturbation(p) for p in perturbations]
