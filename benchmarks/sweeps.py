@@ -62,6 +62,9 @@ def physics_floor(summary: dict) -> dict:
     for row in summary["robustness_map"]:
         if (row["factor"], row["reading"]) not in {(c["factor"], c["reading"]) for c in summary["cases"].values()}:
             steps += full if not row["diverged"] else round(row["diverged_at_s"] / h)
+    realism = summary.get("realism")
+    if realism:  # its cells and the uncontrolled reference, each over the record and the free-vibration tail
+        steps += (len(realism["cells"]) + 1) * round((T + realism["config"]["tail"]) / h)
     motion = load_record(cfg["record"])
     motion = motion.truncated(cfg["duration"]) if cfg["duration"] else motion
     sim = ShearFrameSim(paper_building(), timestep=h)
