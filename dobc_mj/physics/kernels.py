@@ -404,6 +404,25 @@ def _controller_view(fwd, mp, dp, sens, sadr, nz, om, k, x, xm):
 
 
 @_njit
+def _period_buffers(n, q):
+    # A compiled law's work arrays: x (what it reads), xt (the true state), ξ̂, ω̂0, U, the period's sample.
+    return np.empty(2 * n), np.empty(2 * n), np.empty(q), np.empty(n), np.empty(n), np.empty(4 * n + 1)
+
+
+@_njit
+def _begin_period(lay, qpos, qvel, warn, limit, fwd, mp, dp, sens, sadr, nz, om, k, has_obs, H, V, st, ist, xt,
+                  x, xi, w):  # fmt: skip
+    # The start of a compiled law's period k: the true state into xt; False when the divergence rule must
+    # look (nothing else done); else what the law reads into x (_controller_view) and ω̂0 into w (_observe).
+    _read_state(lay, qpos, qvel, xt)
+    if needs_check(xt[: lay[0]], warn, limit):
+        return False
+    _controller_view(fwd, mp, dp, sens, sadr, nz, om, k, xt, x)
+    _observe(has_obs, H, V, st, ist, x, xi, w)
+    return True
+
+
+@_njit
 def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, lo, hi, a, slope, w0, sub,
              k0, k1, limit, max_force, fwd, sadr, nz, om, ckp, cki, ckv, mdiag, mpt, mix, mval, g, rho, has_obs,
              H, V, st, ist, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, ds, dU, dw, dxi):  # fmt: skip
@@ -414,22 +433,15 @@ def tsmc_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, l
     n = lay[0]
     q = V.shape[1]
     beta, gam, gam2, inv_bg, K1, K2 = g[0], g[1], g[2], g[3], g[4], g[5]
-    x = np.empty(2 * n)
-    xt = np.empty(2 * n)
-    xi = np.empty(q)
-    w = np.empty(n)
+    x, xt, xi, w, U, smp = _period_buffers(n, q)
     s = np.empty(n)
     av = np.empty(n)
     aa = np.empty(n)
     ma = np.empty(n)
-    U = np.empty(n)
-    smp = np.empty(4 * n + 1)
     for k in range(k0, k1):
-        _read_state(lay, qpos, qvel, xt)
-        if needs_check(xt[:n], warn, limit):
+        if not _begin_period(lay, qpos, qvel, warn, limit, fwd, mp, dp, sens, sadr, nz, om, k, has_obs, H, V, st,
+                             ist, xt, x, xi, w):  # fmt: skip
             return k
-        _controller_view(fwd, mp, dp, sens, sadr, nz, om, k, xt, x)
-        _observe(has_obs, H, V, st, ist, x, xi, w)
         # TSMC law (14), in the order of TSMCController.__call__
         for i in range(n):
             v = x[n + i]
@@ -472,18 +484,11 @@ def linear_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn,
     # (LQR, H∞, and DOBC+LQR with the observer (6)–(7)), as their __call__ computes it; as tsmc_run otherwise.
     n = lay[0]
     q = V.shape[1]
-    x = np.empty(2 * n)
-    xt = np.empty(2 * n)
-    xi = np.empty(q)
-    w = np.empty(n)
-    U = np.empty(n)
-    smp = np.empty(4 * n + 1)
+    x, xt, xi, w, U, smp = _period_buffers(n, q)
     for k in range(k0, k1):
-        _read_state(lay, qpos, qvel, xt)
-        if needs_check(xt[:n], warn, limit):
+        if not _begin_period(lay, qpos, qvel, warn, limit, fwd, mp, dp, sens, sadr, nz, om, k, has_obs, H, V, st,
+                             ist, xt, x, xi, w):  # fmt: skip
             return k
-        _controller_view(fwd, mp, dp, sens, sadr, nz, om, k, xt, x)
-        _observe(has_obs, H, V, st, ist, x, xi, w)
         for i in range(n):
             acc_d = 0.0
             acc_v = 0.0
@@ -499,7 +504,8 @@ def linear_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn,
 
 
 _KERNELS = ("pairwise_sum", "advance", "needs_check", "reward_terms", "env_step", "_observe", "_requests_stop",
-            "_close_period", "_read_state", "_controller_view", "tsmc_run", "linear_run")
+            "_close_period", "_read_state", "_controller_view", "_begin_period", "_period_buffers", "tsmc_run",
+            "linear_run")
 _PLAIN: dict = {}
 
 
