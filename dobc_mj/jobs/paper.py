@@ -31,7 +31,7 @@ from dobc_mj.atomic import atomic_folder, check_output_folder, jsonable
 from dobc_mj.model.disturbance import DEFAULT_XI0, paper_exosystem
 from dobc_mj.model.ground_motion import load_record
 from dobc_mj.evaluation.failures import classify_run
-from dobc_mj.evaluation.metrics import benchmark_criteria, response_metrics
+from dobc_mj.evaluation.metrics import benchmark_criteria, chattering_fraction, response_metrics
 from dobc_mj.jobs.realism import FIGURE_NAME as REALISM_FIGURE, SUMMARY_KEY as REALISM_KEY
 from dobc_mj.jobs.realism import RealismConfig, realism_section, realism_tasks
 from dobc_mj.physics.simulation import ShearFrameSim, SimResult
@@ -286,18 +286,6 @@ def _first_time_inside(t: np.ndarray, inside: np.ndarray) -> float | None:
         return None
     outside = np.flatnonzero(~inside)
     return float(t[0] if outside.size == 0 else t[min(outside[-1] + 1, t.size - 1)])
-
-
-def _chattering_fraction(U: np.ndarray, dt: float, cutoff_hz: float) -> float:
-    """Share of the (mean-removed) control power above ``cutoff_hz``, worst storey."""
-    worst = 0.0
-    for u in U.T:
-        spec = np.abs(np.fft.rfft(u - u.mean())) ** 2
-        f = np.fft.rfftfreq(u.size, dt)
-        total = spec.sum()
-        if total > 0:
-            worst = max(worst, float(spec[f > cutoff_hz].sum() / total))
-    return worst
 
 
 def _theorem2(case: PaperCase, design, motion) -> dict:
@@ -677,7 +665,7 @@ def _run(config: PaperConfig, folder: Path, replay_folder, progress: bool, execu
     rows = {c.key: {"label": c.label, "factor": c.factor, "reading": c.reading} | metrics_row(c) for c in cases}
     th2 = _theorem2(nom, design, motion) if not nom.controlled.diverged else {}
     obs = _observer_quality(nom.controlled)
-    chat = _chattering_fraction(nom.controlled.U, config.control_period, CLAIM_THRESHOLDS["chattering_cutoff_hz"])
+    chat = chattering_fraction(nom.controlled.U, config.control_period, CLAIM_THRESHOLDS["chattering_cutoff_hz"])
     allU = np.concatenate([c.controlled.U for c in cases])
     ratios = [np.max(np.abs(c.controlled.U) / (np.diag(c.plant.M) * G)) for c in cases if not c.controlled.diverged]
     singular = {"samples": int(allU.size), "finite": bool(np.all(np.isfinite(allU))),
