@@ -269,3 +269,34 @@ def test_a_noisy_compiled_run_that_stops_hands_the_noise_stream_back_in_step(pap
     assert 0 < r_c.compiled_periods <= r_c.t.size  # the kernel ran until the rule had to look
     for key in ("d", "v"):
         np.testing.assert_allclose(r_c.measurements[key], r_p.measurements[key], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("control_period", [None, 0.005])
+@pytest.mark.parametrize("devices", [None, "amd"])
+def test_uncontrolled_rollout_equals_the_period_loop(paper, ground, control_period, devices):
+    """Uncontrolled episodes are stepped in C by mujoco.rollout at any control period; their rows are the
+    ones the period loop (a zero-force controller called every period) records."""
+    from dobc_mj.control.base import Uncontrolled
+    from dobc_mj.model.devices import ActuatorSpec
+
+    spec = None if devices is None else ActuatorSpec(placement="amd", capacity=1e6, amd_frequency=0.8)
+    kw = {"exosystem": paper_exosystem(), "control_period": control_period}
+    r_roll = ShearFrameSim(paper, devices=spec).run(ground, **kw)
+    r_loop = ShearFrameSim(paper, devices=spec).run(ground, controller=Uncontrolled(paper.n), **kw)
+    assert r_roll.t.size == r_loop.t.size and r_roll.divergence is None and r_loop.divergence is None
+    for key in ("t", "d", "d_dot", "acc_abs", "drift", "U", "omega0", "ground_acc", "ground_disp", "ground_vel",
+                "base_shear", "device_force", "device_stroke"):
+        a, b = np.asarray(getattr(r_roll, key)), np.asarray(getattr(r_loop, key))
+        assert a.shape == b.shape, key
+        assert np.max(np.abs(a - b), initial=0.0) <= 1e-12 * max(np.max(np.abs(b), initial=0.0), 1e-30), key
+
+
+def test_uncontrolled_rollout_reports_a_divergence_at_the_period_the_loop_does(paper, ground):
+    from dobc_mj.control.base import Uncontrolled
+
+    kw = {"control_period": 0.005}
+    r_roll = ShearFrameSim(paper, divergence_limit=0.004).run(ground, **kw)
+    r_loop = ShearFrameSim(paper, divergence_limit=0.004).run(ground, controller=Uncontrolled(paper.n), **kw)
+    assert r_roll.divergence is not None and r_roll.divergence == r_loop.divergence
+    assert r_roll.t.size == r_loop.t.size
+    np.testing.assert_allclose(r_roll.d, r_loop.d, rtol=0, atol=1e-12 * np.max(np.abs(r_loop.d)))

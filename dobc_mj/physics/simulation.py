@@ -688,7 +688,7 @@ class ShearFrameSim:
         """
         start = _time.perf_counter()
         self.begin(ground_acc, control_period=control_period, exosystem=exosystem)
-        if controller is None and self.sub == 1:
+        if controller is None:
             res = self._run_rollout()
         else:
             res = self._run_loop(controller, progress)
@@ -763,42 +763,48 @@ class ShearFrameSim:
             out["omega0"][k] = self.episode.w0[-1]
 
     def _run_rollout(self) -> SimResult:
-        """Uncontrolled episode stepped in C: no Python in the loop."""
+        """Uncontrolled episode stepped in C: no Python in the loop. Every physics step is taken by
+        ``mujoco.rollout``; the rows are those of the control periods, as the closed loop records them."""
         m, d, lay, ep = self.model, self.data, self.layout, self.episode
-        N = ep.slope.size
+        N, sub = ep.nctrl, ep.sub
+        P = N * sub  # physics steps
         spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         state0 = np.zeros(mujoco.mj_stateSize(m, spec))
         mujoco.mj_getState(m, d, state0, spec)
         control, cspec = ep.rollout_controls(m, lay)
+        control = control[:P]
         state, sensordata = mujoco.rollout.rollout(m, [d], state0, control[None], control_spec=cspec)
         state, sensordata = state[0], sensordata[0]
-        # Sensors after step k describe the state before it (t_k); the states are those after it (t_{k+1}).
+        # Sensors of step p describe the state before it (t_p); the states are those after it (t_{p+1}).
+        # Period k starts at step k·sub: its sample is that step's sensors, its state the one after step k·sub − 1.
+        at = np.arange(N) * sub
+        after = at + (sub - 1)
         out = self._alloc(N + 1)
         qpos_adr = 1  # FULLPHYSICS = [time, qpos, qvel, act, ...]
         qvel_adr = 1 + m.nq
-        out["d"][1:] = state[:, qpos_adr + lay.qadr]
-        out["d_dot"][1:] = state[:, qvel_adr + lay.vadr]
-        out["ground_disp"][1:] = state[:, qpos_adr + lay.g_qadr]
-        out["ground_vel"][1:] = state[:, qvel_adr + lay.g_vadr]
+        out["d"][1:] = state[after][:, qpos_adr + lay.qadr]
+        out["d_dot"][1:] = state[after][:, qvel_adr + lay.vadr]
+        out["ground_disp"][1:] = state[after, qpos_adr + lay.g_qadr]
+        out["ground_vel"][1:] = state[after, qvel_adr + lay.g_vadr]
         if lay.amd_qadr >= 0:
-            out["amd"][1:] = state[:, [qpos_adr + lay.amd_qadr, qvel_adr + lay.amd_vadr]]
-        out["acc_abs"][:N] = sensordata[:, lay.acc_adr]
-        out["drift"][:N] = sensordata[:, lay.drift_adr]
-        out["ground_acc"][:N] = sensordata[:, lay.gacc_adr]
+            out["amd"][1:] = state[after][:, [qpos_adr + lay.amd_qadr, qvel_adr + lay.amd_vadr]]
+        out["acc_abs"][:N] = sensordata[at][:, lay.acc_adr]
+        out["drift"][:N] = sensordata[at][:, lay.drift_adr]
+        out["ground_acc"][:N] = sensordata[at, lay.gacc_adr]
         if ep.w0 is not None:
-            out["omega0"][:N] = ep.w0
+            out["omega0"][:N] = ep.w0[at]
         mujoco.mj_setState(m, d, state[-1], spec)
-        d.ctrl[lay.drive_id] = ep.slope[-1]
+        d.ctrl[lay.drive_id] = ep.slope[P - 1]
         self.k = self.nctrl
         self._final_sample(N, out)
         bad = ~np.isfinite(out["d"]) | (np.abs(out["d"]) > self.divergence_limit)
         warned = None
         if d.warning[_BADQACC].number or d.warning[_BADCTRL].number:  # MuJoCo zeroed a control or reset the state
             warned = _first_warned_step(state, control[:, lay.drive_id], self.h)
-            bad[warned + 1 :] = True
+            bad[warned // sub + 1 :] = True  # the closed loop sees it at the next period's start
         if bad.any():
             k = int(np.argwhere(bad)[0][0])
-            mujoco.mj_setState(m, d, state[k - 1] if k > 0 else state0, spec)
+            mujoco.mj_setState(m, d, state[k * sub - 1] if k > 0 else state0, spec)
             self.k = k
             divergence = self.check()
             if warned is not None and d.warning[_BADCTRL].number and not abs(ep.slope[warned]) <= MAX_FORCE:
