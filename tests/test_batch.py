@@ -300,3 +300,27 @@ def test_uncontrolled_rollout_reports_a_divergence_at_the_period_the_loop_does(p
     assert r_roll.divergence is not None and r_roll.divergence == r_loop.divergence
     assert r_roll.t.size == r_loop.t.size
     np.testing.assert_allclose(r_roll.d, r_loop.d, rtol=0, atol=1e-12 * np.max(np.abs(r_loop.d)))
+
+
+@needs_jit
+@pytest.mark.parametrize("sensors", [None, {"noise_acc": 0.05, "delay": 0.002, "seed": 5}])
+def test_compiled_lqg_reads_its_accelerometers_like_the_python_loop(paper, ground, sensors):
+    """LQG (Kalman filter on the floor accelerometers) in its compiled kernel equals the Python loop that
+    calls measure() and the controller every period, with noisy, delayed accelerometers too."""
+    from dobc_mj.model.devices import SensorSpec
+
+    spec = None if sensors is None else SensorSpec(**sensors)
+    runs = []
+    for compiled in (True, False):
+        sim = ShearFrameSim(paper, sensors=spec, compiled=compiled)
+        runs.append(sim.run(ground, controller=make_controller("lqg", paper), exosystem=paper_exosystem(),
+                            control_period=0.005))  # fmt: skip
+    r_c, r_p = runs
+    assert r_c.compiled_periods == r_c.t.size - 1 and r_p.compiled_periods == 0
+    for key in ("d", "d_dot", "acc_abs", "U"):
+        assert rel(getattr(r_c, key), getattr(r_p, key)) <= 1e-11, key
+    np.testing.assert_allclose(r_c.measurements["acc_abs"], r_p.measurements["acc_abs"], rtol=0,
+                               atol=1e-11 * np.max(np.abs(r_p.measurements["acc_abs"])))  # fmt: skip
+    for key, val in r_p.diagnostics.items():
+        assert np.max(np.abs(r_c.diagnostics[key] - val)) <= 1e-9 * max(np.max(np.abs(val)), 1e-12), key
+    assert np.max(np.abs(r_c.U)) > 1e3  # the filter drove real forces

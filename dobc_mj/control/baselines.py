@@ -876,3 +876,29 @@ class LQGController(Controller):
 
     def diagnostics(self):
         return {"U": self._U.copy(), "x_hat": self._kalman.x_hat if self._kalman is not None else np.zeros(2 * self.n)}
+
+    # -- the compiled law (kind "kalman": the filter and U = −K x̂; the kernel reads the accelerometers) ------
+    def compiled_law(self) -> CompiledLaw | None:
+        """Kind ``"kalman"``: ``(K, A_d, B_d, C_a, D_a, M_g)``; the kernel reads :attr:`wants` from the
+        sensors and keeps ``[x̂ (2n), prior (2n), U held (n)]``. None for a subclass that changes the call, or
+        before :meth:`reset`."""
+        if type(self).__call__ is not LQGController.__call__ or type(self).measure is not LQGController.measure \
+                or self._kalman is None:  # fmt: skip
+            return None
+        g = self.kalman_design
+        params = tuple(np.ascontiguousarray(a, dtype=float) for a in (self._K, g.Ad, g.Bd, g.Ca, g.Da, g.Mg))
+        return CompiledLaw("kalman", params, {"U": self.n, "x_hat": 2 * self.n})
+
+    def export_state(self) -> tuple[bool, np.ndarray]:
+        return self._started, np.concatenate((self._kalman.x_hat, self._kalman.x_prior, self._U_held))
+
+    def import_state(self, started: bool, state: np.ndarray, last: dict[str, np.ndarray]) -> None:
+        n2 = 2 * self.n
+        self._kalman.restore(state[:n2], state[n2 : 2 * n2])
+        self._started = bool(started)
+        self._y = None  # every reading was used
+        self._U = np.array(last["U"], dtype=float)
+        self._U_held = np.array(state[2 * n2 :], dtype=float)  # the kernel keeps the applied force
+
+    def compiled_diagnostics(self, d: np.ndarray, d_dot: np.ndarray, rows: dict[str, np.ndarray]) -> dict:
+        return {"U": rows["U"], "x_hat": rows["x_hat"]}

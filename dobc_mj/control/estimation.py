@@ -142,3 +142,13 @@ class KalmanEstimator:
     @property
     def x_hat(self) -> np.ndarray:
         return self._x.copy()
+
+    @property
+    def x_prior(self) -> np.ndarray:
+        """The prior x̂_{k|k−1} (2n,) the next :meth:`update` corrects (a copy)."""
+        return self._x_prior.copy()
+
+    def restore(self, x_hat: np.ndarray, x_prior: np.ndarray) -> None:
+        """Set the estimate and the prior, e.g. after a compiled kernel ran periods for this filter."""
+        self._x = np.array(x_hat, dtype=float)
+        self._x_prior = np.array(x_prior, dtype=float)

@@ -351,8 +351,10 @@ def _requests_stop(U, lo, hi, max_force):
 @_njit
 def _close_period(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, lo, hi, a, slope, w0, sub, k,
                   has_obs, st, ist, x, xm, xi, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxi, smp):  # fmt: skip
-    # Commit a compiled law's period k: its state (ξ̂, the x_k it read: xm), the rows at t_k (the true x), the
-    # physics of the period with U held, and the force applied as the observer's next input (Controller.applied).
+    # Commit a compiled law's period k: its state st = [xi (q), xm (2n), U held (n)] — ξ̂ and the x_k it read
+    # for the observer laws, x̂ and the prior for the Kalman law — with xi's rows in dxi (when has_obs), the
+    # rows at t_k (the true x), the physics of the period with U held, and the force applied as the law's next
+    # input (Controller.applied).
     n = lay[0]
     nx = 2 * n
     q = xi.shape[0]
@@ -503,9 +505,67 @@ def linear_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn,
     return k1
 
 
+@_njit
+def kalman_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, lo, hi, a, slope, w0, sub,
+               k0, k1, limit, max_force, fwd, sadr, nz, om, K, Ad, Bd, Ca, Da, Mg, st, ist, od, ov, ogd, ogv,
+               oacc, odr, oga, oU, ow, dU, dw, dxh):  # fmt: skip
+    # Control periods k0 … k1−1 of LQGController: the readings y (its `wants`, from the sensors: sadr, nz,
+    # om), the Kalman filter (KalmanEstimator.predict, then .update) and U = −K x̂, as its __call__ computes
+    # them. st = [x̂_{k−1} (2n), prior (2n), U held (n)], ist = [started]; as tsmc_run otherwise.
+    n = lay[0]
+    nx = 2 * n
+    xt = np.empty(nx)
+    y = np.empty(sadr.shape[0])
+    prior = np.empty(nx)
+    xh = np.empty(nx)
+    U = np.empty(n)
+    w = np.zeros(n)
+    innov = np.empty(n)
+    smp = np.empty(4 * n + 1)
+    for k in range(k0, k1):
+        _read_state(lay, qpos, qvel, xt)
+        if needs_check(xt[:n], warn, limit):
+            return k
+        _controller_view(fwd, mp, dp, sens, sadr, nz, om, k, xt, y)
+        for r in range(nx):
+            if ist[0]:  # predict: prior = A_d x̂_{k−1} + B_d U_{k−1}
+                acc = 0.0
+                for j in range(nx):
+                    acc += Ad[r, j] * st[j]
+                acc_u = 0.0
+                for j in range(n):
+                    acc_u += Bd[r, j] * st[2 * nx + j]
+                prior[r] = acc + acc_u
+            else:
+                prior[r] = st[nx + r]
+        for i in range(n):  # y − C_a prior − D_a U_{k−1}
+            acc = 0.0
+            for j in range(nx):
+                acc += Ca[i, j] * prior[j]
+            acc_u = 0.0
+            for j in range(n):
+                acc_u += Da[i, j] * st[2 * nx + j]
+            innov[i] = (y[i] - acc) - acc_u
+        for r in range(nx):
+            acc = 0.0
+            for j in range(n):
+                acc += Mg[r, j] * innov[j]
+            xh[r] = prior[r] + acc
+        for i in range(n):
+            acc = 0.0
+            for j in range(nx):
+                acc += K[i, j] * xh[j]
+            U[i] = -acc
+        if _requests_stop(U, lo, hi, max_force):
+            return k
+        _close_period(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, lo, hi, a, slope, w0, sub, k,
+                      True, st, ist, xt, prior, xh, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxh, smp)  # fmt: skip
+    return k1
+
+
 _KERNELS = ("pairwise_sum", "advance", "needs_check", "reward_terms", "env_step", "_observe", "_requests_stop",
             "_close_period", "_read_state", "_controller_view", "_begin_period", "_period_buffers", "tsmc_run",
-            "linear_run")
+            "linear_run", "kalman_run")
 _PLAIN: dict = {}
 
 
@@ -624,5 +684,16 @@ def _run_linear(kern: SimKernel, law, episode, k0, k1, limit, out, rows, state, 
                                  out["omega0"], rows["U"], rows["omega0_hat"], dxi)  # fmt: skip
 
 
+def _run_kalman(kern: SimKernel, law, episode, k0, k1, limit, out, rows, state, started, view) -> int:
+    if view[0].shape[0] != kern.n:
+        raise ValueError(f"the Kalman law reads {kern.n} sensors (its wants); the view gives {view[0].shape[0]}")
+    return kern.fn["kalman_run"](kern._step, kern._mp, kern._dp, kern.lay, *kern.views, kern.warn, kern.lo,
+                                 kern.hi, episode.a, episode.slope, episode.w0_rows, episode.sub, k0, k1, limit,
+                                 MAX_FORCE, kern._fwd, *view, *law.params, state, started, out["d"], out["d_dot"],
+                                 out["ground_disp"], out["ground_vel"], out["acc_abs"], out["drift"],
+                                 out["ground_acc"], out["U"], out["omega0"], rows["U"],
+                                 np.zeros((rows["U"].shape[0], kern.n)), rows["x_hat"])  # fmt: skip
+
+
 #: Kernels of compiled control laws, by :attr:`CompiledLaw.kind <dobc_mj.control.base.CompiledLaw.kind>`.
-LAW_KERNELS = {"tsmc": _run_tsmc, "linear": _run_linear}
+LAW_KERNELS = {"tsmc": _run_tsmc, "linear": _run_linear, "kalman": _run_kalman}

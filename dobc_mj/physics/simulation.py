@@ -835,7 +835,8 @@ class ShearFrameSim:
         # full-state controllers fed by the d_i, v_i sensors instead of the true state (SensorSpec)
         sensed = controller is not None and not wants and self.sensors is not None and self.sensors.state_from_sensors
         meas = {}
-        k0 = 0 if wants else self._run_compiled(controller, out, diagnostics, bar, meas if sensed else None)
+        reads = wants or (("d", "v") if sensed else None)
+        k0 = self._run_compiled(controller, out, diagnostics, bar, meas, reads)
         limit = self.divergence_limit
         for k in range(k0, nctrl):
             dk = d.qpos[lay.qadr]
@@ -902,14 +903,15 @@ class ShearFrameSim:
         res.compiled_periods = k0
         return res
 
-    def _run_compiled(self, controller, out, diagnostics, bar, meas=None) -> int:
+    def _run_compiled(self, controller, out, diagnostics, bar, meas=None, reads=None) -> int:
         """Run what a compiled kernel can of the episode (a controller offering a
         :meth:`~dobc_mj.control.base.Controller.compiled_law`); return the first period left to the Python
         loop (0 when no kernel applies, ``nctrl`` when it ran the whole episode).
 
-        ``meas`` (a dict to fill with the ``"d"``, ``"v"`` readings): the law reads the sensors as
-        :meth:`measure` gives them — the noise drawn from this episode's generator in the same order, so the
-        run equals the Python loop's, and the generator is left where the Python loop would leave it."""
+        ``reads`` (reading names, e.g. ``("d", "v")`` for a full-state law fed by its sensors, or a controller's
+        :attr:`~dobc_mj.control.base.Controller.wants`): the law reads them as :meth:`measure` gives them — the
+        noise drawn from this episode's generator in the same order, so the run equals the Python loop's, and
+        the generator is left where the Python loop would leave it; ``meas`` receives their rows."""
         kern = self.kernel
         law = None if controller is None or not kern.compiled or self._T is not None else controller.compiled_law()
         if law is None:
@@ -917,15 +919,16 @@ class ShearFrameSim:
         nctrl, n = self.nctrl, self.n
         rows = {key: np.zeros((nctrl + 1, width)) for key, width in law.rows.items()}
         view = None
-        if meas is not None:  # the d_i, v_i sensors plus noise: measure(("d", "v")) once a period
-            (adr_d, std_d), (adr_v, std_v) = self._reading("d"), self._reading("v")
-            stds = np.concatenate((np.full(n, std_d), np.full(n, std_v)))
-            cols = np.flatnonzero(stds > 0)  # measure() draws d's noise, then v's, each period
+        if reads:  # the sensors plus noise, as measure(reads) gives them once a period
+            found = [self._reading(name) for name in reads]
+            adr = np.concatenate([a for a, _ in found]).astype(np.int64)
+            stds = np.concatenate([np.full(a.size, std) for a, std in found])
+            cols = np.flatnonzero(stds > 0)  # measure() draws each reading's noise in turn, each period
             rng_state = self._rng.bit_generator.state
-            noise = np.zeros((nctrl, 2 * n))
+            noise = np.zeros((nctrl, adr.size))
             if cols.size:
                 noise[:, cols] = stds[cols] * self._rng.standard_normal((nctrl, cols.size))
-            view = (np.concatenate((adr_d, adr_v)).astype(np.int64), noise, np.zeros((nctrl + 1, 2 * n)))
+            view = (adr, noise, np.zeros((nctrl + 1, adr.size)))
         started, state = controller.export_state()
         flag = np.array([1 if started else 0], np.int64)
         chunk = nctrl if bar is None else max(1, nctrl // 50)
@@ -940,11 +943,14 @@ class ShearFrameSim:
                 break
         self.k = k
         out["U_request"][:k] = rows["U"][:k]
-        seen_d, seen_v = out["d"], out["d_dot"]  # what the law read
+        seen_d, seen_v = out["d"], out["d_dot"]  # what a full-state law read
         if view is not None:
-            read = view[2]
-            meas["d"], meas["v"] = read[:, :n].copy(), read[:, n:].copy()
-            seen_d, seen_v = meas["d"], meas["v"]
+            col = 0
+            for name, (a, _) in zip(reads, found):
+                meas[name] = view[2][:, col : col + a.size].copy()
+                col += a.size
+            if "d" in meas and "v" in meas and not getattr(controller, "wants", ()):
+                seen_d, seen_v = meas["d"], meas["v"]
             if k < nctrl:  # the Python loop goes on from period k: the generator as after k periods
                 self._rng.bit_generator.state = rng_state
                 if cols.size and k:
