@@ -506,6 +506,18 @@ def linear_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn,
 
 
 @_njit
+def _row_products(A, x, B, u, r):
+    # ((A x)_r, (B u)_r), each summed in order.
+    ax = 0.0
+    for j in range(x.shape[0]):
+        ax += A[r, j] * x[j]
+    bu = 0.0
+    for j in range(u.shape[0]):
+        bu += B[r, j] * u[j]
+    return ax, bu
+
+
+@_njit
 def kalman_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, lo, hi, a, slope, w0, sub,
                k0, k1, limit, max_force, fwd, sadr, nz, om, K, Ad, Bd, Ca, Da, Mg, st, ist, od, ov, ogd, ogv,
                oacc, odr, oga, oU, ow, dU, dw, dxh):  # fmt: skip
@@ -527,25 +539,16 @@ def kalman_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn,
         if needs_check(xt[:n], warn, limit):
             return k
         _controller_view(fwd, mp, dp, sens, sadr, nz, om, k, xt, y)
+        held = st[2 * nx :]
         for r in range(nx):
             if ist[0]:  # predict: prior = A_d x̂_{k−1} + B_d U_{k−1}
-                acc = 0.0
-                for j in range(nx):
-                    acc += Ad[r, j] * st[j]
-                acc_u = 0.0
-                for j in range(n):
-                    acc_u += Bd[r, j] * st[2 * nx + j]
-                prior[r] = acc + acc_u
+                ax, bu = _row_products(Ad, st[:nx], Bd, held, r)
+                prior[r] = ax + bu
             else:
                 prior[r] = st[nx + r]
         for i in range(n):  # y − C_a prior − D_a U_{k−1}
-            acc = 0.0
-            for j in range(nx):
-                acc += Ca[i, j] * prior[j]
-            acc_u = 0.0
-            for j in range(n):
-                acc_u += Da[i, j] * st[2 * nx + j]
-            innov[i] = (y[i] - acc) - acc_u
+            ax, bu = _row_products(Ca, prior, Da, held, i)
+            innov[i] = (y[i] - ax) - bu
         for r in range(nx):
             acc = 0.0
             for j in range(n):
@@ -565,7 +568,7 @@ def kalman_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn,
 
 _KERNELS = ("pairwise_sum", "advance", "needs_check", "reward_terms", "env_step", "_observe", "_requests_stop",
             "_close_period", "_read_state", "_controller_view", "_begin_period", "_period_buffers", "tsmc_run",
-            "linear_run", "kalman_run")
+            "linear_run", "_row_products", "kalman_run")
 _PLAIN: dict = {}
 
 
