@@ -16,7 +16,7 @@ from dobc_mj.evaluation.metrics import CRITERIA
 from dobc_mj.model.structure import paper_building
 from dobc_mj.model.units import G
 
-__all__ = ["paper_figures", "compare_figure", "ida_figure", "fragility_figure", "save_figure", "save_figure_task",
+__all__ = ["paper_figures", "compare_figure", "ida_figure", "fragility_figure", "save_figure",
            "save_compare_figure", "envelope", "validation_study_figure", "hysteresis_loops_figure",
            "learning_curve_figure", "realism_figure"]
 
@@ -30,13 +30,6 @@ def _subplots(*args, constrained_layout: bool = False, **kwargs):
 def save_figure(fig: Figure, path, dpi: int = 110) -> None:
     """Write ``fig`` to ``path`` (format from the suffix)."""
     fig.savefig(path, dpi=dpi)
-
-
-def save_figure_task(task) -> str:
-    """``save_figure(*task)`` for an executor: a (picklable) figure drawn and written in a worker."""
-    fig, path = task
-    save_figure(fig, path)
-    return str(path)
 
 
 #: Time series longer than this are drawn through their min/max envelope (:func:`envelope`).
