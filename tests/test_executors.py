@@ -119,6 +119,25 @@ def test_a_function_the_workers_cannot_import_is_a_clear_error():
             pool.map(lambda x: x, [1, 2], progress=False)
 
 
+def test_ctrl_c_stops_the_workers_at_once():
+    """An interrupt while the pool works ends its workers, not after their tasks (here 60 s each)."""
+    import signal
+    import threading
+    import time
+
+    with ex.LocalExecutor(2) as pool:
+        pool.start()
+        workers = list(pool._pool._processes.values())
+        threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT)).start()
+        with pytest.raises(KeyboardInterrupt):
+            pool.map(time.sleep, [60] * 4, progress=False)
+        deadline = time.monotonic() + 20  # the pool's manager thread may be reaping them too: poll
+        while any(p.exitcode is None for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert [p.exitcode for p in workers] == [-signal.SIGTERM] * 2
+        assert pool.map(square, [4], progress=False) == [16]  # a new pool serves the next call
+
+
 def loaded(module):
     import sys
 

@@ -129,6 +129,23 @@ def _one_thread_per_worker():
             os.environ.pop(k, None)
 
 
+def _stop_workers(pool) -> None:
+    """End a process pool at once: queued tasks cancelled, running ones stopped (Ctrl-C).
+
+    ``shutdown(cancel_futures=True)`` alone lets every worker finish the tasks already handed to it, and the
+    interpreter's exit waits for them (seconds per episode, more than ten seconds seen for the paper job).
+    """
+    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+        return
+    workers = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in workers:
+        if proc.is_alive():
+            proc.terminate()
+
+
 def _progress(total: int, desc: str, unit: str, enabled: bool):
     from tqdm import tqdm
 
@@ -274,8 +291,8 @@ class LocalExecutor(Executor):
             while pending:
                 try:
                     done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                except KeyboardInterrupt:  # drop the queued tasks; the workers ignore SIGINT and exit
-                    self._pool.shutdown(wait=False, cancel_futures=True)
+                except KeyboardInterrupt:  # the workers ignore SIGINT: stop them now, their results are dropped
+                    _stop_workers(self._pool)
                     self._pool = None
                     raise
                 for fut in done:
