@@ -120,3 +120,50 @@ def test_bad_ground_input():
         sim.run(np.array([0.0, 1.0, np.nan, 0.0]))
     with pytest.raises(ValueError, match="whole multiple"):
         sim.run(np.zeros(10), control_period=1.5e-3)
+
+
+def _full_model_sim(structure, **kwargs) -> ShearFrameSim:
+    """A simulation stepping the MJCF as written: every geom, every pipeline stage."""
+    import mujoco
+
+    from dobc_mj.physics.simulation import Layout
+
+    sim = ShearFrameSim(structure, **kwargs)
+    sim.model = mujoco.MjModel.from_xml_string(sim.xml)
+    sim.data = mujoco.MjData(sim.model)
+    sim.layout = Layout.of(sim.model, structure.n)
+    sim._kernels = {}
+    return sim
+
+
+@pytest.mark.parametrize("controlled", [False, True])
+def test_the_stepped_model_is_bit_identical_to_the_mjcf(paper, elcentro, controlled):
+    """Dropping drawing-only geoms and stages that produce nothing changes no bit of any result."""
+    from dobc_mj.control.registry import make_controller
+
+    motion = elcentro.truncated(4.0)
+    lean, full = ShearFrameSim(paper), _full_model_sim(paper)
+    assert lean.model.ngeom == 5 < full.model.ngeom == 21  # ground + 4 slabs; the 16 columns are drawn only
+    runs = [sim.run_record(motion, exosystem=paper_exosystem(),
+                           controller=make_controller("dobc-tsmc", paper) if controlled else None) for sim in (lean, full)]  # fmt: skip
+    for k in ("d", "d_dot", "acc_abs", "drift", "U", "ground_disp", "ground_acc"):
+        np.testing.assert_array_equal(getattr(runs[0], k), getattr(runs[1], k), err_msg=k)
+    assert np.max(np.abs(runs[0].d)) > 1e-3
+
+
+def test_stages_stay_on_when_the_model_can_use_them(paper):
+    import mujoco
+
+    from dobc_mj.model.devices import ActuatorSpec
+    from dobc_mj.physics.simulation import skip_unused_stages
+
+    D = mujoco.mjtDisableBit
+    off = ShearFrameSim(paper).model.opt.disableflags
+    assert off & D.mjDSBL_CONTACT and off & D.mjDSBL_CONSTRAINT
+    amd = ActuatorSpec(placement="amd", amd_mass_ratio=0.02, amd_frequency=0.9, amd_damping_ratio=0.07, stroke=0.5)
+    flags = ShearFrameSim(paper, devices=amd).model.opt.disableflags  # the stroke is a joint limit
+    assert flags & D.mjDSBL_CONTACT and not flags & D.mjDSBL_CONSTRAINT
+    touching = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><geom type="plane" size="1 1 1"/><body pos="0 0 1"><freejoint/>'
+        '<geom type="sphere" size="0.1"/></body></worldbody></mujoco>')  # fmt: skip
+    assert skip_unused_stages(touching) == 0 and touching.opt.disableflags == 0

@@ -35,11 +35,55 @@ from dobc_mj.physics.kernels import MAX_FORCE, SimKernel
 from dobc_mj.physics.mjcf import building_xml
 
 __all__ = ["ShearFrameSim", "SimResult", "Divergence", "Layout", "EpisodeInput", "EnvSample", "divergence_of",
-           "model_matrices", "DEFAULT_TIMESTEP", "MAX_FORCE"]  # fmt: skip
+           "model_matrices", "physics_model", "skip_unused_stages", "DEFAULT_TIMESTEP", "MAX_FORCE"]  # fmt: skip
 
 DEFAULT_TIMESTEP = 1e-3  # s: RK4 at 1 ms reproduces the exact solution to ~3e-9 relative RMS
 _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 _BADCTRL = int(mujoco.mjtWarning.mjWARN_BADCTRL)
+
+
+def physics_model(xml: str) -> mujoco.MjModel:
+    """``xml`` compiled for stepping: without its drawing-only geoms and with the unused pipeline stages off
+    (:func:`skip_unused_stages`). The numbers are bit-identical to the full model's (tested).
+
+    A geom is drawing-only when it has no mass (``mass="0"``: it adds nothing to its body's inertia), cannot
+    collide (``contype`` = ``conaffinity`` = 0), takes no fluid force and no sensor names it — the columns of
+    the generated buildings. MuJoCo still places every geom at every stage of every step; the paper's building
+    has 16 columns beside its 5 slabs, a tenth of a step's instructions.
+    """
+    spec = mujoco.MjSpec.from_string(xml)
+    named = {str(x.objname) for x in spec.sensors} | {str(x.refname) for x in spec.sensors}
+    for geom in list(spec.geoms):
+        if (geom.mass == 0 and geom.contype == 0 and geom.conaffinity == 0 and geom.fluid_ellipsoid == 0
+                and (not geom.name or geom.name not in named)):  # fmt: skip
+            spec.delete(geom)
+    model = spec.compile()
+    skip_unused_stages(model)
+    return model
+
+
+def skip_unused_stages(model: mujoco.MjModel) -> int:
+    """Switch off the pipeline stages ``model`` cannot use; returns the disable bits it set.
+
+    Collision detection is off when no geom pair can touch (every ``contype`` bit misses every
+    ``conaffinity`` bit, no explicit ``<pair>``, no flex) and the constraint solver when, besides, nothing can
+    be constrained (no equality, no limited joint or tendon, no friction loss). Both stages then produce
+    nothing, so every result is bit-identical (tested) — and a step of the paper's building costs about a
+    third less: with RK4 MuJoCo runs the broad phase and the constraint assembly four times a step.
+    A model that declares a contact, a limit (the mass damper's stroke) or an equality keeps both stages.
+    """
+    D = mujoco.mjtDisableBit
+    bits = 0
+    types = int(np.bitwise_or.reduce(model.geom_contype)) if model.ngeom else 0
+    affinities = int(np.bitwise_or.reduce(model.geom_conaffinity)) if model.ngeom else 0
+    if model.npair == 0 and model.nflex == 0 and types & affinities == 0:
+        bits |= int(D.mjDSBL_CONTACT)
+        constrained = (model.neq > 0 or bool(np.any(model.jnt_limited)) or bool(np.any(model.tendon_limited))
+                       or bool(np.any(model.dof_frictionloss)) or bool(np.any(model.tendon_frictionloss)))  # fmt: skip
+        if not constrained:
+            bits |= int(D.mjDSBL_CONSTRAINT)
+    model.opt.disableflags |= bits
+    return bits
 
 
 @dataclass(frozen=True)
@@ -399,7 +443,7 @@ class ShearFrameSim:
         mapped = devices is not None and devices.placement != "ground"
         self._T = devices.command_map(n) if mapped else None
         self._S = devices.force_map(n) if mapped else None
-        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.model = physics_model(self.xml)  # the MJCF minus drawing-only geoms (self.xml keeps them)
         if structure.hysteresis is not None:  # hysteretic storeys: MuJoCo runs their compiled callbacks
             from dobc_mj.physics.hysteresis import install_for
 
