@@ -226,11 +226,12 @@ def _map_plan(config: PaperConfig) -> tuple[list[float], list[tuple[float, str]]
     return factors, todo
 
 
-def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[PaperCase], object, object, list, list]:
-    """Every simulation of the job through ``executor`` (default: the local pool).
+def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[PaperCase], object, object, list]:
+    """The simulations the figures, replays and claims need (the cases and the realism section), through
+    ``executor`` (default: the local pool). The robustness map's extra plants run later, beside the figures
+    and replays (:func:`_run`).
 
-    Returns the cases, the record, the observer design, the robustness map's extra rows (by plant) and the
-    realism section's results.
+    Returns the cases, the record, the observer design and the realism section's results.
     """
     from dobc_mj.control.registry import make_observer_design
     from dobc_mj.evaluation.executors import Executor, make_executor
@@ -238,7 +239,6 @@ def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[
     nominal, motion, _ = _inputs(config.record, config.duration, tuple(config.xi0))
     design = make_observer_design(nominal, config.observer)
     specs = _cases(config)
-    _, todo = _map_plan(config) if config.sweep else ([], [])
     own = not isinstance(executor, Executor)
     ex = make_executor(executor) if own else executor
     try:
@@ -250,8 +250,7 @@ def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[
         real = [] if config.realism is None else realism_tasks(
             config.realism, record=config.record, duration=config.duration, xi0=config.xi0,
             timestep=config.timestep, control_period=config.control_period, observer=config.observer)
-        plants = [_MapPlant(config, f, r) for f, r in todo]
-        tasks = order[: len(specs) + 1] + real + order[len(specs) + 1 :] + plants
+        tasks = order[: len(specs) + 1] + real + order[len(specs) + 1 :]
         results = dict(zip(map(id, tasks), ex.map(_run_task, tasks, desc="dobc-mj paper", unit="task",
                                                   progress=progress)))  # fmt: skip
     finally:
@@ -261,9 +260,8 @@ def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[
     base = _plant_base(config)
     out = [PaperCase(key, label, f, r, base if f == 0 else base.perturbed(f, r), runs[(f, r, False)],
                      runs[(f, r, True)]) for key, label, f, r in specs]  # fmt: skip
-    extra = [results[id(t)] for t in plants]
     realism = [results[id(t)] for t in real]
-    return out, motion, design, extra, realism
+    return out, motion, design, realism
 
 
 def _robustness_map(config: PaperConfig, cases: list[PaperCase], extra: list[dict]) -> list[dict]:
@@ -658,12 +656,29 @@ def run_paper(config: PaperConfig = PaperConfig(), output: Path | str = "dobc-mj
 
 
 def _run(config: PaperConfig, folder: Path, replay_folder, progress: bool, executor, start: float) -> dict:
-    cases, motion, design, extra, realism = _simulate(config, progress, executor)
-    robustness = _robustness_map(config, cases, extra) if config.sweep else []
-    by_key = {c.key: c for c in cases}
-    nom = by_key["nominal"]
+    cases, motion, design, realism = _simulate(config, progress, executor)
+    nom = next(c for c in cases if c.key == "nominal")
+    th2 = _theorem2(nom, design, motion) if not nom.controlled.diverged else {}  # the figures need it
+    section = realism_rows = None
+    if config.realism is not None:
+        realism_rows, md, fig = realism_section(config.realism, realism, heading="##")
+        section = (md, fig)
+    summary: dict = {}
+
+    def analyse() -> None:  # called while the pool works on the robustness map and the extras
+        summary.update(_summary(config, cases, motion, design, th2))
+        if realism_rows is not None:
+            summary[REALISM_KEY] = {"config": config.realism.to_dict(), "cells": realism_rows}
+
+    _write_outputs(summary, analyse, folder, cases, th2, config, motion, replay_folder, executor, section, start,
+                   progress)  # fmt: skip
+    return summary
+
+
+def _summary(config: PaperConfig, cases: list[PaperCase], motion, design, th2: dict) -> dict:
+    """The job's numbers (summary.json without the robustness map's rows and the outputs' names)."""
+    nom = next(c for c in cases if c.key == "nominal")
     rows = {c.key: {"label": c.label, "factor": c.factor, "reading": c.reading} | metrics_row(c) for c in cases}
-    th2 = _theorem2(nom, design, motion) if not nom.controlled.diverged else {}
     obs = _observer_quality(nom.controlled)
     chat = chattering_fraction(nom.controlled.U, config.control_period, CLAIM_THRESHOLDS["chattering_cutoff_hz"])
     allU = np.concatenate([c.controlled.U for c in cases])
@@ -683,37 +698,26 @@ def _run(config: PaperConfig, folder: Path, replay_folder, progress: bool, execu
         "chattering_power_fraction": chat,
         "singularity": singular,
         "cases": rows,
-        "robustness_map": robustness,
+        "robustness_map": [],  # its rows come from the pool's second pass (_write_outputs)
         "versions": library_versions(),
         "command": " ".join(sys.argv),
     }
     if nom.plant.hysteresis is not None:  # a yielding building: ductility and J7–J10 of every case
         summary["hysteresis"] = _hysteresis_summary(cases)
-    section = None
-    if config.realism is not None:
-        rows_r, md, fig = realism_section(config.realism, realism, heading="##")
-        summary[REALISM_KEY] = {"config": config.realism.to_dict(), "cells": rows_r}
-        section = (md, fig)
-    summary["wall_time_s"] = time.perf_counter() - start
-    _write_outputs(summary, folder, cases, th2, config, motion, replay_folder, executor, section)
     return summary
 
 
-def _write_outputs(summary: dict, folder: Path, cases, th2: dict, config: PaperConfig, motion, replay_folder,
-                   executor, realism=None) -> None:  # fmt: skip
-    """Results first (summary.json, report.md), then the extras (figures, replays), all into a temporary
+def _write_outputs(summary: dict, analyse, folder: Path, cases, th2: dict, config: PaperConfig, motion,
+                   replay_folder, executor, realism=None, start: float | None = None,
+                   progress: bool = False) -> None:  # fmt: skip
+    """The robustness map's extra plants and the extras (figures, replays) in one pass of the pool — the
+    extras need only the cases, so they fill the workers beside the map's episodes, and ``analyse()`` fills
+    ``summary`` in this process meanwhile — then the results (summary.json, report.md), all into a temporary
     folder that becomes ``folder`` when complete (:func:`dobc_mj.atomic.atomic_folder`). A failing extra is
     recorded in ``summary["failed_extras"]`` (and the report) instead of losing the results."""
-    summary["figures"] = {}
-    failed = summary["failed_extras"] = {}
-
-    def write_results(tmp: Path) -> None:
-        (tmp / "summary.json").write_text(json.dumps(jsonable(summary), indent=2, allow_nan=False) + "\n")
-        (tmp / "report.md").write_text(_report(summary, summary["figures"], "" if realism is None else realism[0]))
-
+    failed: dict[str, str] = {}
     with atomic_folder(folder) as tmp:
-        write_results(tmp)
-        extras = []  # (kind, name, function, arguments): drawn and written by the pool's workers, in parallel
+        extras = []  # drawn (figures: here) and written (figures and replays) by the pool's workers
         try:
             from dobc_mj.viz.figures import hysteresis_loops_figure, paper_figures, save_figure
 
@@ -726,34 +730,59 @@ def _write_outputs(summary: dict, folder: Path, cases, th2: dict, config: PaperC
                     title=f"{nom.plant.name}: storey force vs drift (nominal case)")
             if realism is not None:
                 drawn[REALISM_FIGURE] = realism[1]
-            extras += [("figures", name, save_figure, (fig, tmp / name)) for name, fig in drawn.items()]
+            extras += [_Extra("figures", name, save_figure, (fig, tmp / name)) for name, fig in drawn.items()]
         except Exception as exc:  # noqa: BLE001 - an extra: report it, keep the results
             failed["figures"] = f"{type(exc).__name__}: {exc}"
         if replay_folder is not None:
-            extras += [("replays", str(replay_folder / f"paper_{c.key}.rrd"), _save_replay,
-                        (replay_folder / f"paper_{c.key}.rrd", c)) for c in cases]  # fmt: skip
+            extras += [_Extra("replays", str(replay_folder / f"paper_{c.key}.rrd"), _save_replay,
+                              (replay_folder / f"paper_{c.key}.rrd", c)) for c in cases]  # fmt: skip
+        plants = [_MapPlant(config, f, r) for f, r in _map_plan(config)[1]] if config.sweep else []
+        tasks = extras + plants
+        results = [None] * len(tasks)
+        analysed = False
+        # Every task is queued before the first result arrives: the analysis runs while the workers work.
+        for i, result in executor.as_completed(_run_task, tasks, desc="robustness map, figures, replays",
+                                               unit="task", progress=progress and bool(plants)):  # fmt: skip
+            results[i] = result
+            if not analysed:
+                analyse()
+                analysed = True
+        if not analysed:
+            analyse()
         written = {"figures": [], "replays": []}
-        for kind, name, error in executor.map(_extra_task, extras, desc="figures and replays", unit="file",
-                                              progress=False):  # fmt: skip
+        for kind, name, error in results[: len(extras)]:
             if error is None:
                 written[kind].append(name)
             else:
                 failed.setdefault(kind, error)
+        if config.sweep:
+            summary["robustness_map"] = _robustness_map(config, cases, results[len(extras) :])
+        if start is not None:
+            summary["wall_time_s"] = time.perf_counter() - start
         summary["figures"] = {name.removesuffix(".png"): name for name in written["figures"]}
+        summary["failed_extras"] = failed
         if replay_folder is not None and "replays" not in failed:
             summary["recordings"] = written["replays"]
-        write_results(tmp)
+        (tmp / "summary.json").write_text(json.dumps(jsonable(summary), indent=2, allow_nan=False) + "\n")
+        (tmp / "report.md").write_text(_report(summary, summary["figures"], "" if realism is None else realism[0]))
 
 
-def _extra_task(task) -> tuple[str, str, str | None]:
-    """Executor entry point of an extra (a figure or a replay): (kind, name, error or None). An extra that
-    fails is reported, never allowed to lose the results."""
-    kind, name, fn, args = task
-    try:
-        fn(*args)
-    except Exception as exc:  # noqa: BLE001
-        return kind, name, f"{type(exc).__name__}: {exc}"
-    return kind, name, None
+@dataclass(frozen=True)
+class _Extra:
+    """A figure or a replay to write: ``function(*arguments)``. :meth:`run` returns (kind, name, error or
+    None): an extra that fails is reported, never allowed to lose the results."""
+
+    kind: str
+    name: str
+    function: object
+    arguments: tuple
+
+    def run(self) -> tuple[str, str, str | None]:
+        try:
+            self.function(*self.arguments)
+        except Exception as exc:  # noqa: BLE001
+            return self.kind, self.name, f"{type(exc).__name__}: {exc}"
+        return self.kind, self.name, None
 
 
 def _save_replay(path: Path, case: PaperCase) -> None:
