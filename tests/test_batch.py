@@ -324,3 +324,61 @@ def test_compiled_lqg_reads_its_accelerometers_like_the_python_loop(paper, groun
     for key, val in r_p.diagnostics.items():
         assert np.max(np.abs(r_c.diagnostics[key] - val)) <= 1e-9 * max(np.max(np.abs(val)), 1e-12), key
     assert np.max(np.abs(r_c.U)) > 1e3  # the filter drove real forces
+
+
+def _policies():
+    from dobc_mj.control.policy import PolicyController, load_policy, shipped_policy_path
+    from dobc_mj.model.structure import paper_building
+
+    rng = np.random.default_rng(11)
+    sizes = [8, 16, 8, 4]
+    W = [rng.normal(0, 0.5, (a, b)) for a, b in zip(sizes[:-1], sizes[1:])]
+    b = [rng.normal(0, 0.1, s) for s in sizes[1:]]
+    F = 0.2 * np.diag(paper_building().M) * 9.80665
+    scale = np.r_[0.015, 0.03, 0.045, 0.06, 0.11, 0.22, 0.33, 0.45]
+    relu = PolicyController(W, b, activation="relu", squash="tanh", obs_scale=scale, force_limit=F,
+                            obs_mean=rng.normal(0, 0.1, 8), obs_var=rng.uniform(0.5, 2, 8), obs_clip=3.0)  # fmt: skip
+    return {"relu-tanh": relu, "shipped ppo": load_policy(shipped_policy_path("ppo"))}
+
+
+@needs_jit
+@pytest.mark.parametrize("which", ["relu-tanh", "shipped ppo"])
+@pytest.mark.parametrize("noisy", [False, True])
+def test_compiled_policy_equals_the_python_loop(paper, ground, which, noisy):
+    """An exported MLP policy in the compiled kernel: the same episode as its numpy forward pass called each
+    period (to round-off: BLAS sums the matrix products in its own order), its action rows included."""
+    from dobc_mj.model.devices import SensorSpec
+
+    sensors = SensorSpec(noise_disp=1e-3, noise_vel=7.5e-3, seed=5, state_from_sensors=True) if noisy else None
+    policy = _policies()[which]
+    runs, last = [], []
+    for compiled in (True, False):
+        sim = ShearFrameSim(paper, compiled=compiled, force_limit=policy.force_limit, sensors=sensors)
+        runs.append(sim.run(ground, controller=policy, exosystem=paper_exosystem(), control_period=0.005))
+        last.append(policy.diagnostics()["action"])  # the controller left as its own last call leaves it
+    r_c, r_p = runs
+    np.testing.assert_allclose(last[0], last[1], rtol=0, atol=1e-12)
+    assert r_c.compiled_periods == r_c.t.size - 1 and r_p.compiled_periods == 0
+    assert r_c.divergence is None and r_p.divergence is None
+    for key in ("d", "d_dot", "acc_abs", "U", "U_request"):
+        assert rel(getattr(r_c, key), getattr(r_p, key)) <= 1e-12, key
+    assert list(r_c.diagnostics) == list(r_p.diagnostics) == ["action"]
+    assert np.max(np.abs(r_c.diagnostics["action"] - r_p.diagnostics["action"])) <= 1e-12
+    assert np.max(np.abs(r_p.U)) > 1e5  # the policy really pushes (N)
+
+
+def test_only_a_state_policy_offers_a_compiled_law():
+    from dobc_mj.control.policy import PolicyController
+
+    p = _policies()["relu-tanh"]
+    assert p.compiled_law().kind == "mlp"
+    arrays = p.arrays()
+    wide = PolicyController([np.zeros((9, 4))], [np.zeros(4)], force_limit=p.force_limit,
+                            channels=[*p.channels, "ground_acc"])  # fmt: skip
+    assert wide.compiled_law() is None and arrays["format"]
+
+    class Shifted(PolicyController):
+        def __call__(self, t, d, d_dot):
+            return super().__call__(t, d, d_dot) + 1.0
+
+    assert Shifted([np.zeros((8, 4))], [np.zeros(4)], force_limit=p.force_limit).compiled_law() is None

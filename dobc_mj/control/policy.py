@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dobc_mj.control.base import Controller
+from dobc_mj.control.base import CompiledLaw, Controller
 
 __all__ = ["FORMAT", "ACTIVATIONS", "PolicyController", "load_policy", "save_policy", "shipped_policies",
            "shipped_policy_path"]
@@ -155,6 +155,30 @@ class PolicyController(Controller):
 
     def diagnostics(self):
         return {k: v.copy() for k, v in self._last.items()}
+
+    # ------------------------------------------------------------------ compiled
+    def compiled_law(self) -> CompiledLaw | None:
+        """Kind ``"mlp"``: ``(dims, W (row-major, concatenated), b, relu, squash tanh, obs_scale, obs_mean,
+        1/std, obs_clip, force_limit)``; the kernel state is ``[x_{k−1} (2n), U held (n)]`` (the law keeps
+        none). None for a subclass that changes the call or for observation channels other than (d, ḋ)."""
+        if type(self).__call__ is not PolicyController.__call__ or type(self).act is not PolicyController.act \
+                or self.channels != tuple(_state_channels(self.n)):  # fmt: skip
+            return None
+        dims = np.array([self.W[0].shape[0]] + [w.shape[1] for w in self.W], dtype=np.int64)
+        Wf = np.ascontiguousarray(np.concatenate([w.reshape(-1) for w in self.W]))
+        bf = np.ascontiguousarray(np.concatenate(self.b))
+        params = (dims, Wf, bf, self.activation == "relu", self.squash == "tanh", self.obs_scale, self.obs_mean,
+                  self._inv_std, self.obs_clip, self.force_limit)  # fmt: skip
+        return CompiledLaw("mlp", params, {"U": self.n, "action": self.n})
+
+    def export_state(self) -> tuple[bool, np.ndarray]:
+        return False, np.zeros(3 * self.n)
+
+    def import_state(self, started: bool, state: np.ndarray, last: dict[str, np.ndarray]) -> None:
+        self._last = {"action": np.array(last["action"], dtype=float)}
+
+    def compiled_diagnostics(self, d: np.ndarray, d_dot: np.ndarray, rows: dict[str, np.ndarray]) -> dict:
+        return {"action": rows["action"]}
 
     # ------------------------------------------------------------------ files
     def arrays(self) -> dict:

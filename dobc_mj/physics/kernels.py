@@ -566,9 +566,68 @@ def kalman_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn,
     return k1
 
 
+@_njit
+def mlp_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, lo, hi, a, slope, w0, sub,
+            k0, k1, limit, max_force, fwd, sadr, nz, om, dims, Wf, bf, relu, squash_tanh, obs_scale, obs_mean,
+            inv_std, obs_clip, force_limit, st, ist, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, da, dw):  # fmt: skip
+    # Control periods k0 … k1−1 of PolicyController: z = clip(((x / scale) − mean) · inv_std, ±clip), the
+    # layers h ↦ act(h W_l + b_l) (none after the last; W_l row-major in Wf, b_l in bf, widths in dims),
+    # a = tanh(h) or clip(h, ±1), U = a · F, as its __call__ computes them (its matrix products are summed in
+    # order here, by BLAS there: equal to round-off). The law reads x or its sensors (_controller_view).
+    # st = [x_{k−1} (2n), U held (n)] (the law keeps no state), dw a scratch (N, n); as tsmc_run otherwise.
+    n = lay[0]
+    nx = 2 * n
+    width = 0
+    for l in range(dims.shape[0]):
+        width = max(width, dims[l])
+    x, xt, xi, w, U, smp = _period_buffers(n, 0)
+    H0 = np.empty((0, 0))
+    V0 = np.empty((n, 0))
+    h = np.empty(width)
+    g = np.empty(width)
+    dxi = np.empty((0, 0))
+    for k in range(k0, k1):
+        if not _begin_period(lay, qpos, qvel, warn, limit, fwd, mp, dp, sens, sadr, nz, om, k, False, H0, V0, st,
+                             ist, xt, x, xi, w):  # fmt: skip
+            return k
+        for j in range(nx):
+            z = (x[j] / obs_scale[j] - obs_mean[j]) * inv_std[j]
+            h[j] = min(max(z, -obs_clip), obs_clip)
+        wo = 0
+        bo = 0
+        last = dims.shape[0] - 2
+        for l in range(dims.shape[0] - 1):
+            din, dout = dims[l], dims[l + 1]
+            for c in range(dout):
+                acc = 0.0
+                for r in range(din):
+                    acc += h[r] * Wf[wo + r * dout + c]
+                v = acc + bf[bo + c]
+                if l < last:
+                    if relu:
+                        v = max(v, 0.0)
+                    else:
+                        v = np.tanh(v)
+                g[c] = v
+            for c in range(dout):
+                h[c] = g[c]
+            wo += din * dout
+            bo += dout
+        for i in range(n):
+            ai = np.tanh(h[i]) if squash_tanh else min(max(h[i], -1.0), 1.0)
+            da[k, i] = ai
+            U[i] = ai * force_limit[i]
+            w[i] = 0.0
+        if _requests_stop(U, lo, hi, max_force):
+            return k
+        _close_period(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, lo, hi, a, slope, w0, sub, k,
+                      False, st, ist, xt, x, xi, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxi, smp)  # fmt: skip
+    return k1
+
+
 _KERNELS = ("pairwise_sum", "advance", "needs_check", "reward_terms", "env_step", "_observe", "_requests_stop",
             "_close_period", "_read_state", "_controller_view", "_begin_period", "_period_buffers", "tsmc_run",
-            "linear_run", "_row_products", "kalman_run")
+            "linear_run", "_row_products", "kalman_run", "mlp_run")
 _PLAIN: dict = {}
 
 
@@ -698,5 +757,14 @@ def _run_kalman(kern: SimKernel, law, episode, k0, k1, limit, out, rows, state, 
                                  np.zeros((rows["U"].shape[0], kern.n)), rows["x_hat"])  # fmt: skip
 
 
+def _run_mlp(kern: SimKernel, law, episode, k0, k1, limit, out, rows, state, started, view) -> int:
+    return kern.fn["mlp_run"](kern._step, kern._mp, kern._dp, kern.lay, *kern.views, kern.warn, kern.lo, kern.hi,
+                              episode.a, episode.slope, episode.w0_rows, episode.sub, k0, k1, limit, MAX_FORCE,
+                              kern._fwd, *view, *law.params, state, started, out["d"], out["d_dot"],
+                              out["ground_disp"], out["ground_vel"], out["acc_abs"], out["drift"], out["ground_acc"],
+                              out["U"], out["omega0"], rows["U"], rows["action"],
+                              np.zeros((rows["U"].shape[0], kern.n)))  # fmt: skip
+
+
 #: Kernels of compiled control laws, by :attr:`CompiledLaw.kind <dobc_mj.control.base.CompiledLaw.kind>`.
-LAW_KERNELS = {"tsmc": _run_tsmc, "linear": _run_linear, "kalman": _run_kalman}
+LAW_KERNELS = {"tsmc": _run_tsmc, "linear": _run_linear, "kalman": _run_kalman, "mlp": _run_mlp}
