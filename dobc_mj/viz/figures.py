@@ -27,6 +27,30 @@ def _subplots(*args, constrained_layout: bool = False, **kwargs):
     return fig, fig.subplots(*args, **kwargs)
 
 
+def _fixed_margins(fig: Figure, rows: int = 1, cols: int = 1, foot: float = 0.0, *, left: float = 0.8,
+                   right: float = 0.2, top: float = 0.35, bottom: float = 0.55, hgap: float = 0.8,
+                   wgap: float = 0.85) -> None:  # fmt: skip
+    """Place a ``rows`` × ``cols`` grid with margins and gaps in inches (``foot``: extra room at the bottom,
+    for a note). A fixed layout is drawn once; a tight or constrained one draws the figure twice (once to
+    measure its texts), which is most of a figure's cost here."""
+    W, H = fig.get_size_inches()
+    aw = (W - left - right - (cols - 1) * wgap) / cols
+    ah = (H - top - bottom - foot - (rows - 1) * hgap) / rows
+    fig.subplots_adjust(left=left / W, right=1 - right / W, bottom=(bottom + foot) / H, top=1 - top / H,
+                        wspace=wgap / aw, hspace=hgap / ah)  # fmt: skip
+
+
+def _foot_note(fig: Figure, note: str, fontsize: float = 6.5) -> float:
+    """``note`` at the foot of ``fig``, broken into lines that fit its width (done here: matplotlib's
+    ``wrap=True`` measures the text word by word at every draw); returns the height it takes, inches."""
+    import textwrap
+
+    W = fig.get_size_inches()[0]
+    text = textwrap.fill(note, max(40, int(W * 72 / (0.52 * fontsize))))  # a glyph is about half its size wide
+    fig.text(0.005, 0.005, text, fontsize=fontsize, color="0.35", ha="left", va="bottom")
+    return (text.count("\n") + 1) * 1.25 * fontsize / 72 + 0.05
+
+
 def save_figure(fig: Figure, path, dpi: int = 110) -> None:
     """Write ``fig`` to ``path`` (format from the suffix)."""
     fig.savefig(path, dpi=dpi)
@@ -99,13 +123,8 @@ def paper_figures(cases, th2: dict, factors, *, note: str | None = None,
     nom = by_key["nominal"]
     figures: dict[str, Figure] = {}
 
-    def save(fig, name):
-        # The tight layout runs when the figure is drawn (saved), in one pass with the drawing.
-        if note:
-            fig.text(0.005, 0.005, note, fontsize=6.5, color="0.35", ha="left", va="bottom", wrap=True)
-            fig.set_layout_engine("tight", rect=(0, 0.035, 1, 1))
-        else:
-            fig.set_layout_engine("tight")
+    def save(fig, name, rows=1, cols=1, **gaps):
+        _fixed_margins(fig, rows, cols, _foot_note(fig, note) if note else 0.0, **gaps)
         figures[name] = fig
 
     def disp(ax, case, i, title):
@@ -125,7 +144,7 @@ def paper_figures(cases, th2: dict, factors, *, note: str | None = None,
     disp(axes[0], nom, 3, "(a) storey 4, nominal plant")
     disp(axes[1], nom, 0, "(b) storey 1, nominal plant")
     axes[0].legend(fontsize=8)
-    save(fig, "fig1_displacement_nominal.png")
+    save(fig, "fig1_displacement_nominal.png", 2, 1, hgap=0.45)
 
     for fig_no, f in ((2, min(factors)), (3, max(factors))):
         sub = [c for c in cases if c.factor == f]
@@ -136,7 +155,8 @@ def paper_figures(cases, th2: dict, factors, *, note: str | None = None,
             disp(axes[0, j], c, 3, f"storey 4, {c.label}")
             disp(axes[1, j], c, 0, f"storey 1, {c.label}")
         axes[0, 0].legend(fontsize=8)
-        save(fig, f"fig{fig_no}_displacement_{'minus' if f < 0 else 'plus'}{abs(f):.0%}.png".replace("%", "pct"))
+        save(fig, f"fig{fig_no}_displacement_{'minus' if f < 0 else 'plus'}{abs(f):.0%}.png".replace("%", "pct"), 2,
+             len(sub))
 
     res = nom.controlled
     fig, axes = _subplots(2, 1, figsize=(8, 5.5), sharex=True)
@@ -163,7 +183,7 @@ def paper_figures(cases, th2: dict, factors, *, note: str | None = None,
     axes[1].set_xlabel("t (s)")
     for ax in axes:
         ax.grid(alpha=0.3)
-    save(fig, "fig4a_observer_error.png")
+    save(fig, "fig4a_observer_error.png", 2, 1, hgap=0.45)
 
     fig, ax = _subplots(figsize=(8, 3.5))
     s = res.diagnostics["s"]
@@ -203,7 +223,7 @@ def paper_figures(cases, th2: dict, factors, *, note: str | None = None,
         ax.set_title(f"storey {i + 1}: phase-plane trajectory", fontsize=9)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8, loc="upper right")
-    save(fig, "fig5_trajectory.png")
+    save(fig, "fig5_trajectory.png", 1, 2)
 
     fig, ax = _subplots(figsize=(8, 3.5))
     w = np.diag(paper_building().M) * G
