@@ -74,6 +74,21 @@ def physics_floor(summary: dict) -> dict:
             "physics_wall_floor_s": steps * per_step / CORES}
 
 
+def compare_floor(table: Path, step_us: float, h: float = 1e-3) -> dict:
+    """What ``compare``'s physics alone costs: the physics steps of every row of its table (record + tail,
+    or up to the stop of a diverged run) × the measured step cost (:func:`physics_floor`), over the cores."""
+    import csv
+
+    steps = 0
+    for row in csv.DictReader(table.open()):
+        T = float(row["duration_s"]) + float(row["tail_s"] or 0)
+        if row["diverged"] == "True" and row["diverged_at_s"]:
+            T = float(row["diverged_at_s"])
+        steps += round(T / h)
+    return {"physics_steps": steps, "step_us": step_us, "physics_cpu_s": steps * step_us * 1e-6,
+            "physics_wall_floor_s": steps * step_us * 1e-6 / CORES}
+
+
 def _timed(fn) -> float:
     t0 = time.perf_counter()
     fn()
@@ -94,6 +109,7 @@ def bench_jobs(quick: bool) -> dict:
         out["paper_warm_no_replays"] = _run([*paper, "--no-replays"], env)
         out["paper_warm_no_sweep_no_replays"] = _run([*paper, "--no-replays", "--no-sweep"], env)
         out["compare_default"] = _run(["compare", "-o", f"{tmp}/compare", "--no-progress", *extra])
+        out["compare_floor"] = compare_floor(Path(f"{tmp}/compare/compare.csv"), out["paper_floor"]["step_us"])
     return out
 
 
@@ -174,6 +190,10 @@ def report(jobs: dict | None, sweep: dict | None) -> list[str]:
             if key == "paper_warm_no_replays" and "paper_floor" in jobs:
                 f = jobs["paper_floor"]
                 lines.append(f"(8) the paper job's physics: {f['physics_steps']} MuJoCo steps × {f['step_us']:.1f} µs = "
+                             f"{f['physics_cpu_s']:.1f} CPU-s → ≥ {f['physics_wall_floor_s']:.1f} s on {CORES} cores")
+            if key == "compare_default" and "compare_floor" in jobs:
+                f = jobs["compare_floor"]
+                lines.append(f"(8) compare's physics: {f['physics_steps']} MuJoCo steps × {f['step_us']:.1f} µs = "
                              f"{f['physics_cpu_s']:.1f} CPU-s → ≥ {f['physics_wall_floor_s']:.1f} s on {CORES} cores")
             ok = j["wall_s"] <= TARGETS[target]
             lines.append(f"(8) {j['command'][:60]:<60} wall {j['wall_s']:7.1f} s  cpu {j['cpu_s']:7.1f} s "
