@@ -110,11 +110,9 @@ def test_no_realism_skips_the_section(tmp_path):
     assert "realism" not in summary and summary["config"]["realism"] is None and "realism" not in summary["figures"]
 
 
-def test_figures_fit_their_canvas_without_overlaps():
+def test_figures_fit_their_canvas_without_overlaps(figure_fits):
     """The paper figures use fixed margins (drawn once, not measured by a layout engine first): every label,
     title and the foot note stay inside the canvas, and no two panels' labels overlap."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
     from dobc_mj.jobs.paper import PaperConfig, _figure_note, _simulate, _theorem2
     from dobc_mj.viz.figures import paper_figures
 
@@ -123,14 +121,5 @@ def test_figures_fit_their_canvas_without_overlaps():
     nom = next(c for c in cases if c.key == "nominal")
     figures = paper_figures(cases, _theorem2(nom, design, motion), config.factors, note=_figure_note(config, motion))
     for name, fig in figures.items():
-        renderer = FigureCanvasAgg(fig).get_renderer()
-        fig.draw(renderer)
-        box = fig.bbox
-        outer = fig.get_tightbbox(renderer).transformed(fig.dpi_scale_trans)  # display units
-        assert box.x0 - 1 <= outer.x0 and outer.x1 <= box.x1 + 1 and box.y0 - 1 <= outer.y0 and outer.y1 <= box.y1 + 1, name
-        panels = [ax.get_tightbbox(renderer) for ax in fig.axes if ax.get_label() != "<colorbar>"
-                  and not any(ax in other.child_axes for other in fig.axes)]  # insets live inside their axes
-        for i, a in enumerate(panels):
-            for b in panels[i + 1 :]:
-                assert not a.overlaps(b), name
+        figure_fits(fig, name)
         assert any("PGA" in t.get_text() for t in fig.texts), name  # the record/PGA/ω0 note

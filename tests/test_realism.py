@@ -24,6 +24,12 @@ def section():
     return tasks, results, rows, md, fig
 
 
+def test_figure_fits_its_canvas(section, figure_fits):
+    fig = section[4]
+    figure_fits(fig, "realism")
+    assert "PGA" in fig.get_suptitle()
+
+
 def test_grid_follows_the_config(section):
     tasks, _, rows, _, _ = section
     cells = [(r["capacity_ratio"], r["impairment"]) for r in rows]

@@ -501,7 +501,7 @@ def realism_figure(rows: list[dict], runs: dict, reference: dict, capacities, im
     imps = list(impairments)
     by_cell = {(r["capacity_ratio"], r["impairment"]): r for r in rows}
     label = {c: "ideal" if c is None else f"{100 * c:g} %" for c in caps}
-    fig, axes = _subplots(2, 2, figsize=(12, 8), constrained_layout=True)
+    fig, axes = _subplots(2, 2, figsize=(12, 8))
     ax = axes[0, 0]
     grid = np.full((len(caps), len(imps)), np.nan)
     for i, c in enumerate(caps):
@@ -566,6 +566,12 @@ def realism_figure(rows: list[dict], runs: dict, reference: dict, capacities, im
         ax.set_xlabel("t (s)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    if note:
-        fig.suptitle(note, fontsize=9)
+    head = 0.0
+    if note:  # broken into lines here (see _foot_note), above the panels
+        import textwrap
+
+        text = textwrap.fill(note, max(40, int(fig.get_size_inches()[0] * 72 / (0.52 * 9))))
+        fig.suptitle(text, fontsize=9, y=1 - 0.08 / fig.get_size_inches()[1], va="top")
+        head = (text.count("\n") + 1) * 1.25 * 9 / 72 + 0.05
+    _fixed_margins(fig, 2, 2, top=0.4 + head, wgap=0.9)  # fixed: drawn once (the colorbar takes its share of (a))
     return fig
