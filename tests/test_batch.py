@@ -382,3 +382,15 @@ def test_only_a_state_policy_offers_a_compiled_law():
             return super().__call__(t, d, d_dot) + 1.0
 
     assert Shifted([np.zeros((8, 4))], [np.zeros(4)], force_limit=p.force_limit).compiled_law() is None
+
+
+@needs_jit
+def test_a_policy_asking_for_a_huge_force_is_stopped_and_reported_the_same(paper, ground):
+    from dobc_mj.control.policy import PolicyController
+
+    push = PolicyController([np.zeros((8, 4))], [np.full(4, 5.0)], squash="clip", force_limit=np.full(4, 1e15))
+    runs = [ShearFrameSim(paper, compiled=c).run(ground, controller=push, control_period=0.005) for c in (True, False)]
+    r_c, r_p = runs
+    assert r_c.diverged and r_p.diverged and "huge force" in r_c.divergence.reason
+    assert (r_c.divergence.time, r_c.divergence.reason) == (r_p.divergence.time, r_p.divergence.reason)
+    assert r_c.t.size == r_p.t.size and r_c.compiled_periods == 0  # the kernel handed period 0 back at once

@@ -229,7 +229,7 @@ def _map_plan(config: PaperConfig) -> tuple[list[float], list[tuple[float, str]]
 def _simulate(config: PaperConfig, progress: bool, executor=None) -> tuple[list[PaperCase], object, object, list]:
     """The simulations the figures, replays and claims need (the cases and the realism section), through
     ``executor`` (default: the local pool). The robustness map's extra plants run later, beside the figures
-    and replays (:func:`_run`).
+    and replays (:func:`_write_outputs`).
 
     Returns the cases, the record, the observer design and the realism section's results.
     """

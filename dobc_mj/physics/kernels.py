@@ -590,9 +590,13 @@ def mlp_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, lo
         if not _begin_period(lay, qpos, qvel, warn, limit, fwd, mp, dp, sens, sadr, nz, om, k, False, H0, V0, st,
                              ist, xt, x, xi, w):  # fmt: skip
             return k
-        for j in range(nx):
+        for j in range(nx):  # comparisons, not min/max: a NaN passes through, as in np.clip and np.maximum
             z = (x[j] / obs_scale[j] - obs_mean[j]) * inv_std[j]
-            h[j] = min(max(z, -obs_clip), obs_clip)
+            if z < -obs_clip:
+                z = -obs_clip
+            elif z > obs_clip:
+                z = obs_clip
+            h[j] = z
         wo = 0
         bo = 0
         last = dims.shape[0] - 2
@@ -605,7 +609,8 @@ def mlp_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, lo
                 v = acc + bf[bo + c]
                 if l < last:
                     if relu:
-                        v = max(v, 0.0)
+                        if v < 0.0:
+                            v = 0.0
                     else:
                         v = np.tanh(v)
                 g[c] = v
@@ -614,12 +619,20 @@ def mlp_run(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, warn, lo
             wo += din * dout
             bo += dout
         for i in range(n):
-            ai = np.tanh(h[i]) if squash_tanh else min(max(h[i], -1.0), 1.0)
-            da[k, i] = ai
+            ai = h[i]
+            if squash_tanh:
+                ai = np.tanh(ai)
+            elif ai < -1.0:
+                ai = -1.0
+            elif ai > 1.0:
+                ai = 1.0
+            g[i] = ai
             U[i] = ai * force_limit[i]
             w[i] = 0.0
         if _requests_stop(U, lo, hi, max_force):
-            return k
+            return k  # nothing committed: Python redoes period k
+        for i in range(n):
+            da[k, i] = g[i]
         _close_period(step, mp, dp, lay, qpos, qvel, ctrl, act, qfrc, sens, afrc, lo, hi, a, slope, w0, sub, k,
                       False, st, ist, xt, x, xi, U, w, od, ov, ogd, ogv, oacc, odr, oga, oU, ow, dU, dw, dxi, smp)  # fmt: skip
     return k1
