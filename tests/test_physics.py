@@ -167,3 +167,19 @@ def test_stages_stay_on_when_the_model_can_use_them(paper):
         '<mujoco><worldbody><geom type="plane" size="1 1 1"/><body pos="0 0 1"><freejoint/>'
         '<geom type="sphere" size="0.1"/></body></worldbody></mujoco>')  # fmt: skip
     assert skip_unused_stages(touching) == 0 and touching.opt.disableflags == 0
+
+
+def test_a_referenced_or_massive_geom_is_kept_in_the_stepped_model():
+    from dobc_mj.physics.simulation import physics_model
+
+    xml = ('<mujoco><worldbody><body><joint type="slide"/><geom name="slab" size="1" mass="1"/>'
+           '<geom name="drawn" size="0.1" mass="0" contype="0" conaffinity="0"/>'
+           '<geom name="seen" size="0.1" mass="0" contype="0" conaffinity="0"/>'
+           '<geom size="0.1" mass="0" contype="0" conaffinity="0"/></body></worldbody>'
+           '<contact><pair geom1="seen" geom2="slab"/></contact></mujoco>')  # fmt: skip
+    import mujoco
+
+    model = physics_model(xml)
+    names = {model.geom(i).name for i in range(model.ngeom)}
+    assert names == {"slab", "seen"}  # "drawn" and the unnamed one only draw; the pair names "seen"
+    assert not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT  # the pair can touch

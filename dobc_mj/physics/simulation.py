@@ -47,15 +47,16 @@ def physics_model(xml: str) -> mujoco.MjModel:
     (:func:`skip_unused_stages`). The numbers are bit-identical to the full model's (tested).
 
     A geom is drawing-only when it has no mass (``mass="0"``: it adds nothing to its body's inertia), cannot
-    collide (``contype`` = ``conaffinity`` = 0), takes no fluid force and no sensor names it — the columns of
-    the generated buildings. MuJoCo still places every geom at every stage of every step; the paper's building
+    collide (``contype`` = ``conaffinity`` = 0), takes no fluid force and nothing else in the MJCF names it (a
+    sensor, a contact pair, a tendon's wrap) — the columns of the generated buildings. MuJoCo still places every geom at every stage of every step; the paper's building
     has 16 columns beside its 5 slabs, a tenth of a step's instructions.
     """
     spec = mujoco.MjSpec.from_string(xml)
-    named = {str(x.objname) for x in spec.sensors} | {str(x.refname) for x in spec.sensors}
     for geom in list(spec.geoms):
-        if (geom.mass == 0 and geom.contype == 0 and geom.conaffinity == 0 and geom.fluid_ellipsoid == 0
-                and (not geom.name or geom.name not in named)):  # fmt: skip
+        # a name quoted twice is referenced by something (a sensor, a contact pair, a tendon's wrap): kept
+        referenced = bool(geom.name) and xml.count(f'"{geom.name}"') > 1
+        if geom.mass == 0 and geom.contype == 0 and geom.conaffinity == 0 and geom.fluid_ellipsoid == 0 \
+                and not referenced:  # fmt: skip
             spec.delete(geom)
     model = spec.compile()
     skip_unused_stages(model)
