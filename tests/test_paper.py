@@ -123,3 +123,20 @@ def test_figures_fit_their_canvas_without_overlaps(figure_fits):
     for name, fig in figures.items():
         figure_fits(fig, name)
         assert any("PGA" in t.get_text() for t in fig.texts), name  # the record/PGA/ω0 note
+
+
+@pytest.mark.ray
+def test_paper_job_on_ray_writes_every_figure(tmp_path):
+    """On Ray the extras run in Ray workers (a figure handed over by Ray's own pickling would arrive with
+    read-only arrays and fail to draw): every figure and replay is written, nothing is reported failed."""
+    from dobc_mj.evaluation.executors import ray_available
+
+    if not ray_available():
+        pytest.skip('Ray is an optional extra: pip install ".[ray]"')
+    out, rec = tmp_path / "out", tmp_path / "rec"
+    code = main(["paper", "--backend", "ray", "--workers", "2", "--duration", "2", "--no-sweep", "--no-realism",
+                 "-o", str(out), "--recordings", str(rec)])  # fmt: skip
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 0 and summary["failed_extras"] == {}
+    assert len(summary["figures"]) == 7 and len(summary["recordings"]) == 7
+    assert all((out / name).stat().st_size > 10_000 for name in summary["figures"].values())

@@ -19,6 +19,7 @@ import functools
 import json
 import math
 import numbers
+import pickle
 import sys
 import time
 from dataclasses import dataclass
@@ -719,7 +720,7 @@ def _write_outputs(summary: dict, analyse, folder: Path, cases, th2: dict, confi
     with atomic_folder(folder) as tmp:
         extras = []  # drawn (figures: here) and written (figures and replays) by the pool's workers
         try:
-            from dobc_mj.viz.figures import hysteresis_loops_figure, paper_figures, save_figure
+            from dobc_mj.viz.figures import hysteresis_loops_figure, paper_figures
 
             drawn = paper_figures(cases, th2, config.factors, note=_figure_note(config, motion),
                                   force_limit=config.force_limit)  # fmt: skip
@@ -730,7 +731,8 @@ def _write_outputs(summary: dict, analyse, folder: Path, cases, th2: dict, confi
                     title=f"{nom.plant.name}: storey force vs drift (nominal case)")
             if realism is not None:
                 drawn[REALISM_FIGURE] = realism[1]
-            extras += [_Extra("figures", name, save_figure, (fig, tmp / name)) for name, fig in drawn.items()]
+            extras += [_Extra("figures", name, _save_pickled_figure, (pickle.dumps(fig), tmp / name))
+                       for name, fig in drawn.items()]  # fmt: skip
         except Exception as exc:  # noqa: BLE001 - an extra: report it, keep the results
             failed["figures"] = f"{type(exc).__name__}: {exc}"
         if replay_folder is not None:
@@ -783,6 +785,15 @@ class _Extra:
         except Exception as exc:  # noqa: BLE001
             return self.kind, self.name, f"{type(exc).__name__}: {exc}"
         return self.kind, self.name, None
+
+
+def _save_pickled_figure(blob: bytes, path: Path) -> None:
+    """Save the figure pickled in ``blob``. A figure travels to the worker as bytes: unpickled there its
+    arrays are the worker's own (Ray would hand a pickled Figure over with read-only numpy arrays, which
+    matplotlib writes into while drawing)."""
+    from dobc_mj.viz.figures import save_figure
+
+    save_figure(pickle.loads(blob), path)
 
 
 def _save_replay(path: Path, case: PaperCase) -> None:
