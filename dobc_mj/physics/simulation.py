@@ -48,8 +48,9 @@ def physics_model(xml: str) -> mujoco.MjModel:
 
     A geom is drawing-only when it has no mass (``mass="0"``: it adds nothing to its body's inertia), cannot
     collide (``contype`` = ``conaffinity`` = 0), takes no fluid force and nothing else in the MJCF names it (a
-    sensor, a contact pair, a tendon's wrap) — the columns of the generated buildings. MuJoCo still places every geom at every stage of every step; the paper's building
-    has 16 columns beside its 5 slabs, a tenth of a step's instructions.
+    sensor, a contact pair, a tendon's wrap) — the columns of the generated buildings. MuJoCo still places
+    every geom at every stage of every step; the paper's building has 16 columns beside its 5 slabs, a tenth
+    of a step's instructions.
     """
     spec = mujoco.MjSpec.from_string(xml)
     for geom in list(spec.geoms):

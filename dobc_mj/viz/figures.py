@@ -40,15 +40,21 @@ def _fixed_margins(fig: Figure, rows: int = 1, cols: int = 1, foot: float = 0.0,
                         wspace=wgap / aw, hspace=hgap / ah)  # fmt: skip
 
 
-def _foot_note(fig: Figure, note: str, fontsize: float = 6.5) -> float:
-    """``note`` at the foot of ``fig``, broken into lines that fit its width (done here: matplotlib's
-    ``wrap=True`` measures the text word by word at every draw); returns the height it takes, inches."""
+def _note_lines(fig: Figure, note: str, fontsize: float) -> tuple[str, float]:
+    """``note`` broken into lines that fit the width of ``fig`` (done here: matplotlib's ``wrap=True``
+    measures the text word by word at every draw), and the height they take, inches."""
     import textwrap
 
     W = fig.get_size_inches()[0]
     text = textwrap.fill(note, max(40, int(W * 72 / (0.52 * fontsize))))  # a glyph is about half its size wide
+    return text, (text.count("\n") + 1) * 1.25 * fontsize / 72 + 0.05
+
+
+def _foot_note(fig: Figure, note: str, fontsize: float = 6.5) -> float:
+    """``note`` at the foot of ``fig`` (:func:`_note_lines`); returns the height it takes, inches."""
+    text, height = _note_lines(fig, note, fontsize)
     fig.text(0.005, 0.005, text, fontsize=fontsize, color="0.35", ha="left", va="bottom")
-    return (text.count("\n") + 1) * 1.25 * fontsize / 72 + 0.05
+    return height
 
 
 def save_figure(fig: Figure, path, dpi: int = 110) -> None:
@@ -567,11 +573,8 @@ def realism_figure(rows: list[dict], runs: dict, reference: dict, capacities, im
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     head = 0.0
-    if note:  # broken into lines here (see _foot_note), above the panels
-        import textwrap
-
-        text = textwrap.fill(note, max(40, int(fig.get_size_inches()[0] * 72 / (0.52 * 9))))
+    if note:  # above the panels
+        text, head = _note_lines(fig, note, 9)
         fig.suptitle(text, fontsize=9, y=1 - 0.08 / fig.get_size_inches()[1], va="top")
-        head = (text.count("\n") + 1) * 1.25 * 9 / 72 + 0.05
     _fixed_margins(fig, 2, 2, top=0.4 + head, wgap=0.9)  # fixed: drawn once (the colorbar takes its share of (a))
     return fig
