@@ -178,6 +178,12 @@ def bench_sweep(quick: bool, workers: int = 2) -> dict:
     return R
 
 
+def _floor_line(label: str, f: dict) -> str:
+    """A physics floor (:func:`physics_floor`, :func:`compare_floor`) as one report line."""
+    return (f"(8) {label}: {f['physics_steps']} MuJoCo steps × {f['step_us']:.1f} µs = {f['physics_cpu_s']:.1f} "
+            f"CPU-s → ≥ {f['physics_wall_floor_s']:.1f} s on {CORES} cores")
+
+
 def report(jobs: dict | None, sweep: dict | None) -> list[str]:
     lines = []
     if jobs:
@@ -188,13 +194,9 @@ def report(jobs: dict | None, sweep: dict | None) -> list[str]:
             if j is None:
                 continue
             if key == "paper_warm_no_replays" and "paper_floor" in jobs:
-                f = jobs["paper_floor"]
-                lines.append(f"(8) the paper job's physics: {f['physics_steps']} MuJoCo steps × {f['step_us']:.1f} µs = "
-                             f"{f['physics_cpu_s']:.1f} CPU-s → ≥ {f['physics_wall_floor_s']:.1f} s on {CORES} cores")
+                lines.append(_floor_line("the paper job's physics", jobs["paper_floor"]))
             if key == "compare_default" and "compare_floor" in jobs:
-                f = jobs["compare_floor"]
-                lines.append(f"(8) compare's physics: {f['physics_steps']} MuJoCo steps × {f['step_us']:.1f} µs = "
-                             f"{f['physics_cpu_s']:.1f} CPU-s → ≥ {f['physics_wall_floor_s']:.1f} s on {CORES} cores")
+                lines.append(_floor_line("compare's physics", jobs["compare_floor"]))
             ok = j["wall_s"] <= TARGETS[target]
             lines.append(f"(8) {j['command'][:60]:<60} wall {j['wall_s']:7.1f} s  cpu {j['cpu_s']:7.1f} s "
                          f"(÷ {CORES} cores = {j['cpu_s'] / CORES:5.1f} s)  target ≤ {TARGETS[target]:g} s: "
